@@ -1,0 +1,110 @@
+"""Parameter sets of a simulation, as dataclasses loaded from YAML.
+
+One :class:`SimulationConfig` describes a whole run: model files, the maneuver, the powertrain and
+the numerics. Every field has a default, so ``SimulationConfig()`` is the paper's heavy braking
+maneuver with the lumped rider; a YAML file overrides any subset of fields
+(``pydrake.common.yaml.yaml_load_typed``). Files named ``package://scooter_drake/NAME`` are
+resolved in the installed model folder (the top-level ``sdf/`` of the source tree).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from importlib import resources
+from pathlib import Path
+
+from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+
+from scooter_drake.systems.driver import ManeuverParams
+from scooter_drake.systems.powertrain import PowertrainParams
+
+PACKAGE_NAME = "scooter_drake"
+PACKAGE_PREFIX = f"package://{PACKAGE_NAME}/"
+
+
+def model_directory() -> Path:
+    """Folder of the installed SDFormat models, tyre files and parameter sets.
+
+    After ``pip install`` it is the package-data sub-package ``scooter_drake.sdf``; in a source
+    checkout used without installing, the top-level ``sdf/`` folder beside the package.
+    """
+    try:
+        return Path(str(resources.files("scooter_drake.sdf")))
+    except ModuleNotFoundError:
+        return Path(__file__).resolve().parent.parent / "sdf"
+
+
+def resolve_model_path(name: str) -> Path:
+    """Absolute path of ``package://scooter_drake/NAME`` or of a plain file path."""
+    if name.startswith(PACKAGE_PREFIX):
+        path = model_directory() / name[len(PACKAGE_PREFIX) :]
+    else:
+        path = Path(name).expanduser()
+    if not path.is_file():
+        raise FileNotFoundError(f"model file {name!r} not found (looked at {path})")
+    return path
+
+
+@dataclasses.dataclass
+class ModelConfig:
+    """Which model files make up the scooter and rider."""
+
+    scooter_sdf: str = PACKAGE_PREFIX + "scooter.sdf"
+    tyre_file: str = PACKAGE_PREFIX + "scooter_tyre.tir"
+    rider: str = "lumped"  # "lumped": one rigid body welded to the deck
+    lumped_rider_sdf: str = PACKAGE_PREFIX + "rider_lumped.sdf"
+    # Lumped rider's centre of mass in the deck frame D [m] (see sdf/rider_lumped.sdf).
+    lumped_rider_com_in_deck_m: list[float] = dataclasses.field(
+        default_factory=lambda: [-0.08, 0.0, 1.00]
+    )
+
+    def __post_init__(self):
+        if self.rider not in ("lumped",):
+            raise ValueError(f"model rider = {self.rider!r}: expected 'lumped'")
+
+
+@dataclasses.dataclass
+class NumericsConfig:
+    """Time stepping and logging."""
+
+    time_step_s: float = 0.002  # plant (and tyre) time step
+    log_period_s: float = 0.005  # sensor rate of the output DataFrame (200 Hz, as the paper)
+    divergence_check_s: float = 0.25  # state checked for finite, bounded values this often
+
+    def __post_init__(self):
+        for name in ("time_step_s", "log_period_s", "divergence_check_s"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"numerics {name} = {value!r} s: must be > 0")
+        if self.time_step_s > 0.05:
+            raise ValueError(f"numerics time_step_s = {self.time_step_s} s: must be <= 0.05 s")
+
+
+@dataclasses.dataclass
+class SimulationConfig:
+    """Everything one simulation needs. Units in the nested dataclasses' field names."""
+
+    model: ModelConfig = dataclasses.field(default_factory=ModelConfig)
+    maneuver: ManeuverParams = dataclasses.field(default_factory=ManeuverParams)
+    powertrain: PowertrainParams = dataclasses.field(default_factory=PowertrainParams)
+    numerics: NumericsConfig = dataclasses.field(default_factory=NumericsConfig)
+    gravity_mps2: float = 9.81
+
+
+def load_config(path: str | Path | None = None) -> SimulationConfig:
+    """Read a :class:`SimulationConfig` from YAML; fields absent from the file keep defaults."""
+    if path is None:
+        return SimulationConfig()
+    path = Path(path)
+    try:
+        return yaml_load_typed(
+            schema=SimulationConfig, filename=str(path), defaults=SimulationConfig()
+        )
+    except (RuntimeError, ValueError) as err:
+        raise ValueError(f"{path}: invalid simulation config: {err}") from None
+
+
+def dump_config(config: SimulationConfig) -> str:
+    """YAML text of ``config`` (loadable by :func:`load_config`)."""
+    return yaml_dump_typed(config)

@@ -1,0 +1,265 @@
+"""The one builder: a :class:`SimulationConfig` in, a Drake Diagram out.
+
+Diagram (data flows left to right; every box but the plant and sensors is a LeafSystem in
+``scooter_drake/systems``)::
+
+    driver (TrajectorySource) --[S_a, S_b]--+
+    plant state --front wheel speed---------+--> powertrain (SymbolicVectorSystem)
+                                                   | per wheel [drive torque, brake capacity]
+    plant state ---------------------------------> tyres (LeafSystem, both wheels)
+    plant <--applied_spatial_force-- tyres.spatial_forces (Fx, Fz at each contact point)
+    plant <--actuation (scooter)---- tyres.axle_torques (drive + brake friction, realised)
+    plant --body kinematics--> deck accelerometer (Drake Accelerometer, specific force)
+    loggers: commands, plant state, tyre forces, accelerometer (at the sensor rate)
+
+Only the tyres run Python during a step; every other block is a Drake C++ system.
+
+Extra components (the diagnosis' candidate effects, the test rig's truth effects) are added
+through ``extra_systems`` hooks, without editing this file.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+
+import numpy as np
+from pydrake.math import RigidTransform
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import LogVectorOutput, MatrixGain, Multiplexer
+from pydrake.systems.sensors import Accelerometer
+
+from scooter_drake.config import (
+    PACKAGE_NAME,
+    SimulationConfig,
+    model_directory,
+    resolve_model_path,
+)
+from scooter_drake.systems.driver import MakeDriverProfile
+from scooter_drake.systems.powertrain import MakePowertrain
+from scooter_drake.systems.tyre import (
+    TYRE_FORCE_FIELDS,
+    DeckIndices,
+    MagicFormulaLongitudinal,
+    TyreSystem,
+    WheelGeometry,
+    implicit_low_speed,
+)
+
+WHEELS = ("front", "rear")
+
+
+@dataclasses.dataclass
+class StateIndices:
+    """Indices of the scooter's coordinates in the plant's full state vector [q; v]."""
+
+    num_positions: int
+    num_velocities: int
+    deck_x: int
+    deck_z: int
+    deck_pitch: int
+    front_spin: int
+    rear_spin: int
+
+    def velocity(self, position_index: int) -> int:
+        """Index in [q; v] of the velocity of the coordinate whose position index is given."""
+        return self.num_positions + position_index
+
+
+@dataclasses.dataclass
+class ScooterDiagram:
+    """A built diagram with handles to what users read from it."""
+
+    diagram: Diagram
+    plant: MultibodyPlant
+    indices: StateIndices
+    loggers: dict  # name -> VectorLogSink
+    tyre: MagicFormulaLongitudinal
+    config: SimulationConfig
+    systems: dict  # name -> System, for tests and effects
+
+
+# Hook for extra components: called with (builder, plant, systems) after the core is wired;
+# may add systems and reconnect nothing that is already connected.
+ExtraSystems = Callable[[DiagramBuilder, MultibodyPlant, dict], None]
+
+
+def MakeScooterDiagram(
+    config: SimulationConfig,
+    *,
+    meshcat=None,
+    extra_systems: tuple[ExtraSystems, ...] = (),
+) -> ScooterDiagram:
+    """Build the scooter-and-rider diagram described by ``config``."""
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=config.numerics.time_step_s)
+    plant.set_name("plant")
+    plant.mutable_gravity_field().set_gravity_vector([0.0, 0.0, -config.gravity_mps2])
+    _add_models(plant, config)
+    plant.Finalize()
+    indices = _state_indices(plant)
+    tyre = MagicFormulaLongitudinal.from_tir(resolve_model_path(config.model.tyre_file))
+    systems: dict = {}
+    _add_commands_and_powertrain(builder, plant, config, indices, systems)
+    _add_tyres(builder, plant, config, indices, tyre, systems)
+    _add_sensors(builder, plant, config, systems)
+    for hook in extra_systems:
+        hook(builder, plant, systems)
+    loggers = _add_loggers(builder, plant, config, systems)
+    if meshcat is not None:
+        from pydrake.visualization import AddDefaultVisualization
+
+        AddDefaultVisualization(builder=builder, meshcat=meshcat)
+    diagram = builder.Build()
+    diagram.set_name("scooter_drake")
+    del scene_graph
+    return ScooterDiagram(diagram, plant, indices, loggers, tyre, config, systems)
+
+
+def _add_models(plant: MultibodyPlant, config: SimulationConfig) -> None:
+    parser = Parser(plant)
+    parser.package_map().Add(PACKAGE_NAME, str(model_directory()))
+    (scooter,) = parser.AddModels(str(resolve_model_path(config.model.scooter_sdf)))
+    if config.model.rider == "lumped":
+        (rider,) = parser.AddModels(str(resolve_model_path(config.model.lumped_rider_sdf)))
+        deck = plant.GetBodyByName("deck", scooter)
+        rider_body = plant.GetBodyByName("rider_body", rider)
+        X_DR = RigidTransform(np.asarray(config.model.lumped_rider_com_in_deck_m, dtype=float))
+        plant.WeldFrames(deck.body_frame(), rider_body.body_frame(), X_DR)
+
+
+def _state_indices(plant: MultibodyPlant) -> StateIndices:
+    def position(joint_name: str) -> int:
+        return plant.GetJointByName(joint_name).position_start()
+
+    return StateIndices(
+        num_positions=plant.num_positions(),
+        num_velocities=plant.num_velocities(),
+        deck_x=position("deck_x"),
+        deck_z=position("deck_z"),
+        deck_pitch=position("deck_pitch"),
+        front_spin=position("front_wheel_spin"),
+        rear_spin=position("rear_wheel_spin"),
+    )
+
+
+def _add_commands_and_powertrain(builder, plant, config, indices: StateIndices, systems) -> None:
+    driver = builder.AddSystem(MakeDriverProfile(config.maneuver))
+    powertrain = builder.AddSystem(MakePowertrain(config.powertrain))
+    # Powertrain input [throttle, brake, omega_front]: the commands and one plant state entry.
+    state_size = indices.num_positions + indices.num_velocities
+    select = np.zeros((1, state_size))
+    select[0, indices.velocity(indices.front_spin)] = 1.0
+    front_speed = builder.AddSystem(MatrixGain(select))
+    front_speed.set_name("front_wheel_speed")
+    inputs = builder.AddSystem(Multiplexer([2, 1]))
+    inputs.set_name("powertrain_inputs")
+    builder.Connect(plant.get_state_output_port(), front_speed.get_input_port())
+    builder.Connect(driver.get_output_port(), inputs.get_input_port(0))
+    builder.Connect(front_speed.get_output_port(), inputs.get_input_port(1))
+    builder.Connect(inputs.get_output_port(), powertrain.get_input_port())
+    systems.update(driver=driver, powertrain=powertrain)
+
+
+def _spin_inertia(plant: MultibodyPlant, joint_name: str) -> float:
+    """Effective inertia of a wheel joint, 1 / (M^-1)_jj at the default configuration [kg m^2]."""
+    context = plant.CreateDefaultContext()
+    mass_matrix = plant.CalcMassMatrix(context)
+    index = plant.GetJointByName(joint_name).velocity_start()
+    return 1.0 / np.linalg.inv(mass_matrix)[index, index]
+
+
+def _add_tyres(builder, plant, config, indices: StateIndices, tyre, systems) -> None:
+    deck = plant.GetBodyByName("deck")
+    wheels = []
+    for wheel in WHEELS:
+        joint = plant.GetJointByName(f"{wheel}_wheel_spin")
+        if joint.parent_body().index() != deck.index():
+            raise RuntimeError(f"{joint.name()} must connect the deck to the {wheel} wheel")
+        p_DH = joint.frame_on_parent().GetFixedPoseInBodyFrame().translation()
+        wheels.append(
+            WheelGeometry(
+                name=wheel,
+                hub_in_deck_x_m=p_DH[0],
+                hub_in_deck_z_m=p_DH[2],
+                spin_inertia_kgm2=_spin_inertia(plant, joint.name()),
+                tyre_body_index=plant.GetBodyByName(f"{wheel}_tyre").index(),
+                index_spin=joint.position_start(),
+            )
+        )
+    deck_indices = DeckIndices(
+        x=indices.deck_x,
+        z=indices.deck_z,
+        pitch=indices.deck_pitch,
+        num_positions=indices.num_positions,
+        num_velocities=indices.num_velocities,
+    )
+    # Low-speed regularisation made implicit for the mass that moves with the deck (see
+    # tyre.implicit_low_speed), with the slip stiffness at the static load of each wheel.
+    context = plant.CreateDefaultContext()
+    forward_mass = 1.0 / np.linalg.inv(plant.CalcMassMatrix(context))[
+        plant.GetJointByName("deck_x").velocity_start(), plant.GetJointByName("deck_x").velocity_start()
+    ]
+    weight = plant.CalcTotalMass(context) * config.gravity_mps2
+    stiffness_sum = len(wheels) * tyre.slip_stiffness(weight / len(wheels))
+    low_speed = implicit_low_speed(tyre.VXLOW, stiffness_sum, forward_mass, config.numerics.time_step_s)
+    tyres = builder.AddSystem(
+        TyreSystem(
+            tyre=tyre,
+            wheels=tuple(wheels),
+            deck=deck_indices,
+            time_step=config.numerics.time_step_s,
+            low_speed_mps=low_speed,
+        )
+    )
+    builder.Connect(plant.get_state_output_port(), tyres.GetInputPort("plant_state"))
+    builder.Connect(
+        systems["powertrain"].get_output_port(), tyres.GetInputPort("wheel_torque_commands")
+    )
+    # Actuation order of the scooter instance follows the actuators' declaration order.
+    scooter = plant.GetModelInstanceByName("scooter")
+    actuator_joints = [
+        plant.get_joint_actuator(index).joint().name()
+        for index in plant.GetJointActuatorIndices(scooter)
+    ]
+    if actuator_joints != [f"{wheel}_wheel_spin" for wheel in WHEELS]:
+        raise RuntimeError(f"unexpected scooter actuators {actuator_joints}")
+    builder.Connect(
+        tyres.GetOutputPort("spatial_forces"), plant.get_applied_spatial_force_input_port()
+    )
+    builder.Connect(tyres.GetOutputPort("axle_torques"), plant.get_actuation_input_port(scooter))
+    systems["tyres"] = tyres
+
+
+def _add_sensors(builder, plant, config, systems) -> None:
+    deck = plant.GetBodyByName("deck")
+    X_DS = plant.GetFrameByName("ahrs").GetFixedPoseInBodyFrame()
+    accelerometer = builder.AddSystem(
+        Accelerometer(deck, X_DS, plant.gravity_field().gravity_vector())
+    )
+    accelerometer.set_name("deck_accelerometer")
+    builder.Connect(plant.get_body_poses_output_port(), accelerometer.get_input_port(0))
+    builder.Connect(
+        plant.get_body_spatial_velocities_output_port(), accelerometer.get_input_port(1)
+    )
+    builder.Connect(
+        plant.get_body_spatial_accelerations_output_port(), accelerometer.get_input_port(2)
+    )
+    systems["deck_accelerometer"] = accelerometer
+
+
+def _add_loggers(builder, plant, config, systems) -> dict:
+    period = config.numerics.log_period_s
+    loggers = {
+        "commands": LogVectorOutput(systems["driver"].get_output_port(), builder, period),
+        "state": LogVectorOutput(plant.get_state_output_port(), builder, period),
+        "deck_accelerometer": LogVectorOutput(
+            systems["deck_accelerometer"].get_output_port(0), builder, period
+        ),
+    }
+    loggers["tyres"] = LogVectorOutput(systems["tyres"].GetOutputPort("tyre_forces"), builder, period)
+    for name, logger in loggers.items():
+        logger.set_name(f"log_{name}")
+    return loggers

@@ -1,0 +1,149 @@
+"""Run a maneuver: a :class:`SimulationConfig` in, a pandas DataFrame with SI columns out.
+
+Columns (one row per sensor sample, ``numerics.log_period_s`` apart):
+
+=====================  ======  ==========================================================
+column                 unit    meaning
+=====================  ======  ==========================================================
+time_s                 s       simulated time
+throttle, brake        1       accelerator S_a and brake lever S_b commands
+speed_mps              m/s     forward speed of the deck frame origin
+x_deck_m               m       forward position of the deck frame origin
+z_deck_m               m       height of the deck frame origin over the road
+pitch_deck_rad         rad     deck pitch about +y (nose down positive)
+omega_front_radps      rad/s   front wheel spin relative to the deck (+ rolling forward)
+omega_rear_radps       rad/s   rear wheel spin relative to the deck
+ax_deck_mps2           m/s^2   deck accelerometer along the deck x axis: specific force
+                               (coordinate acceleration minus gravity), so it reads
+                               g sin(pitch) when the deck pitches at rest
+fx_front_N, fx_rear_N  N       tyre longitudinal force (+ forward on the scooter)
+fz_front_N, fz_rear_N  N       tyre vertical load
+slip_front, slip_rear  1       longitudinal slip ratio, Eq. 10 (-1: locked)
+=====================  ======  ==========================================================
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+from pydrake.systems.analysis import Simulator
+
+from scooter_drake.config import SimulationConfig
+from scooter_drake.diagram import WHEELS, MakeScooterDiagram, ScooterDiagram
+from scooter_drake.systems.tyre import TYRE_FORCE_FIELDS
+
+
+class SimulationDivergedError(RuntimeError):
+    """The simulation produced a non-finite or physically impossible state."""
+
+
+# Bounds beyond which the state is called diverged (quantity name -> (index getter, bound)).
+_DECK_SPEED_BOUND_MPS = 30.0
+_WHEEL_SPIN_BOUND_RADPS = 500.0
+_DECK_PITCH_BOUND_RAD = 1.0
+
+
+def set_initial_state(built: ScooterDiagram, context) -> None:
+    """Scooter at rest on the road with the tyres at their static deflection (estimate)."""
+    plant = built.plant
+    plant_context = plant.GetMyMutableContextFromRoot(context)
+    total_mass = plant.CalcTotalMass(plant_context)
+    static_deflection = total_mass * built.config.gravity_mps2 / (2 * built.tyre.VERTICAL_STIFFNESS)
+    hub_below_deck = -plant.GetJointByName("rear_wheel_spin").frame_on_parent().GetFixedPoseInBodyFrame().translation()[2]
+    z0 = built.tyre.UNLOADED_RADIUS + hub_below_deck - static_deflection
+    plant.GetJointByName("deck_z").set_translation(plant_context, z0)
+
+
+def _check_state(built: ScooterDiagram, context) -> None:
+    plant = built.plant
+    state = plant.GetMyContextFromRoot(context)
+    x = plant.GetPositionsAndVelocities(state)
+    time = context.get_time()
+    if not np.all(np.isfinite(x)):
+        bad = int(np.flatnonzero(~np.isfinite(x))[0])
+        name = plant.GetStateNames(False)[bad]
+        raise SimulationDivergedError(
+            f"simulation diverged at t = {time:.3f} s: state {name} = {x[bad]}"
+        )
+    idx = built.indices
+    checks = [
+        ("deck forward speed [m/s]", x[idx.velocity(idx.deck_x)], _DECK_SPEED_BOUND_MPS),
+        ("deck pitch [rad]", x[idx.deck_pitch], _DECK_PITCH_BOUND_RAD),
+        ("front wheel spin [rad/s]", x[idx.velocity(idx.front_spin)], _WHEEL_SPIN_BOUND_RADPS),
+        ("rear wheel spin [rad/s]", x[idx.velocity(idx.rear_spin)], _WHEEL_SPIN_BOUND_RADPS),
+    ]
+    for quantity, value, bound in checks:
+        if abs(value) > bound:
+            raise SimulationDivergedError(
+                f"simulation diverged at t = {time:.3f} s: {quantity} = {value:.4g} "
+                f"exceeds the bound {bound}"
+            )
+
+
+def run(built: ScooterDiagram, context, end_time_s: float) -> None:
+    """Advance ``context`` to ``end_time_s`` in chunks, checking for divergence after each."""
+    simulator = Simulator(built.diagram, context)
+    simulator.Initialize()
+    chunk = built.config.numerics.divergence_check_s
+    while context.get_time() < end_time_s - 1e-12:
+        target = min(context.get_time() + chunk, end_time_s)
+        try:
+            simulator.AdvanceTo(target)
+        except RuntimeError as err:
+            if isinstance(err, SimulationDivergedError):
+                raise
+            raise SimulationDivergedError(
+                f"simulation failed near t = {context.get_time():.3f} s: {err}"
+            ) from err
+        _check_state(built, context)
+
+
+def to_dataframe(built: ScooterDiagram, context) -> pd.DataFrame:
+    """Collect the loggers of ``built`` into the documented SI-column DataFrame."""
+    def log(name):
+        return built.loggers[name].FindLog(context)
+
+    idx = built.indices
+    state = log("state")
+    x = state.data()
+    columns = {
+        "time_s": state.sample_times(),
+        "throttle": log("commands").data()[0],
+        "brake": log("commands").data()[1],
+        "speed_mps": x[idx.velocity(idx.deck_x)],
+        "x_deck_m": x[idx.deck_x],
+        "z_deck_m": x[idx.deck_z],
+        "pitch_deck_rad": x[idx.deck_pitch],
+        "omega_front_radps": x[idx.velocity(idx.front_spin)],
+        "omega_rear_radps": x[idx.velocity(idx.rear_spin)],
+        "ax_deck_mps2": log("deck_accelerometer").data()[0],
+    }
+    tyres = log("tyres").data()
+    fields = len(TYRE_FORCE_FIELDS)
+    for number, wheel in enumerate(WHEELS):
+        columns[f"fx_{wheel}_N"] = tyres[fields * number + 0]
+        columns[f"fz_{wheel}_N"] = tyres[fields * number + 1]
+        columns[f"slip_{wheel}"] = tyres[fields * number + 2]
+    lengths = {name: len(values) for name, values in columns.items()}
+    n = min(lengths.values())
+    frame = pd.DataFrame({name: np.asarray(values[:n], dtype=float) for name, values in columns.items()})
+    frame.attrs["t_brake_s"] = built.config.maneuver.t_brake_s
+    frame.attrs["time_step_s"] = built.config.numerics.time_step_s
+    return frame
+
+
+def simulate(config: SimulationConfig | None = None, *, meshcat=None) -> pd.DataFrame:
+    """Simulate the maneuver of ``config`` (default: heavy braking) and return the DataFrame."""
+    config = config or SimulationConfig()
+    built = MakeScooterDiagram(config, meshcat=meshcat)
+    context = built.diagram.CreateDefaultContext()
+    set_initial_state(built, context)
+    run(built, context, config.maneuver.duration_s)
+    frame = to_dataframe(built, context)
+    if not math.isclose(frame["time_s"].iloc[-1], config.maneuver.duration_s, abs_tol=config.numerics.log_period_s * 1.01):
+        raise SimulationDivergedError(
+            f"log ends at {frame['time_s'].iloc[-1]} s, expected {config.maneuver.duration_s} s"
+        )
+    return frame

@@ -1,0 +1,513 @@
+"""Magic Formula tyre with a radial spring, and the backward-Euler wheel-spin step.
+
+The tyre is the only place where the road acts on the scooter. Per wheel and per plant step it
+
+1. reads the deck's planar state (x, z, pitch and their rates) and the wheel's relative spin from
+   the plant state vector, and computes the hub position and velocity analytically (the deck
+   moves in the x-z plane only, so this is exact and costs no plant kinematics call);
+2. computes the vertical load from the hub height over the road with radial stiffness and damping
+   (zero when the tyre leaves the road);
+3. solves the wheel spin of the coming step with backward Euler, with the drive torque, the brake
+   friction capacity and the Magic Formula force all evaluated at the *end-of-step* spin. An
+   explicit tyre falls into a period-2 limit cycle when a small wheel locks (drake-notes: the
+   wheel flips between about -62 and -2 rad/s every step and the scooter never stops); the
+   implicit step removes it, and the brake friction can hold the wheel exactly locked;
+4. applies the tyre force at the contact point as an ExternallyAppliedSpatialForce, and the
+   realised axle torque (drive + brake friction) through the plant's actuation input.
+
+Longitudinal force: MF-Tyre 6.2 pure longitudinal slip (Besselink, Schmeitz, Pacejka, Veh Syst
+Dyn 48 (2010) 337-352, doi:10.1080/00423111003748088; Pacejka, Tire and Vehicle Dynamics,
+2005, Eq. 4.E9-4.E18), turn slip, camber and combined slip omitted (in-plane braking).
+Slip ratio: Vella et al. (2026) Eq. 10, regularised below VXLOW (see :func:`slip_ratio`).
+
+Sign conventions: x forward, z up, y left; wheel spin positive when rolling forward; slip ratio
+positive when driving, -1 for a locked wheel; Fx positive forward on the scooter.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+from pydrake.common.value import AbstractValue, Value
+from pydrake.multibody.math import SpatialForce
+from pydrake.multibody.plant import ExternallyAppliedSpatialForce
+from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
+
+
+class TyreFileError(ValueError):
+    """A tyre property file cannot be used; the message names the file, key and value."""
+
+
+@dataclasses.dataclass(frozen=True)
+class MagicFormulaLongitudinal:
+    """MF-Tyre 6.2 pure-longitudinal-slip coefficients and the radial tyre model.
+
+    Field names are the MF-Tyre property-file keys. Units: FNOMIN [N], UNLOADED_RADIUS [m],
+    VERTICAL_STIFFNESS [N/m], VERTICAL_DAMPING [N s/m], VXLOW [m/s]; all P* and L* are
+    dimensionless (PKX1 in 1/1, i.e. slip stiffness per unit load).
+    """
+
+    FNOMIN: float
+    UNLOADED_RADIUS: float
+    VERTICAL_STIFFNESS: float
+    VERTICAL_DAMPING: float = 0.0
+    VXLOW: float = 1.0
+    PCX1: float = 1.6
+    PDX1: float = 1.0
+    PDX2: float = 0.0
+    PEX1: float = 0.0
+    PEX2: float = 0.0
+    PEX3: float = 0.0
+    PEX4: float = 0.0
+    PKX1: float = 20.0
+    PKX2: float = 0.0
+    PKX3: float = 0.0
+    PHX1: float = 0.0
+    PHX2: float = 0.0
+    PVX1: float = 0.0
+    PVX2: float = 0.0
+    LFZO: float = 1.0
+    LCX: float = 1.0
+    LMUX: float = 1.0
+    LEX: float = 1.0
+    LKX: float = 1.0
+    LHX: float = 1.0
+    LVX: float = 1.0
+
+    REQUIRED = ("FNOMIN", "UNLOADED_RADIUS", "VERTICAL_STIFFNESS", "PCX1", "PDX1", "PKX1")
+
+    def __post_init__(self):
+        for key in ("FNOMIN", "UNLOADED_RADIUS", "VERTICAL_STIFFNESS", "PCX1", "PDX1", "VXLOW"):
+            value = getattr(self, key)
+            if not (math.isfinite(value) and value > 0):
+                raise TyreFileError(f"tyre parameter {key} = {value!r}: must be finite and > 0")
+        for field in dataclasses.fields(self):
+            value = getattr(self, field.name)
+            if not math.isfinite(value):
+                raise TyreFileError(f"tyre parameter {field.name} = {value!r}: must be finite")
+        if self.VERTICAL_DAMPING < 0:
+            raise TyreFileError(f"VERTICAL_DAMPING = {self.VERTICAL_DAMPING!r}: must be >= 0")
+
+    @classmethod
+    def from_tir(cls, path: str | Path) -> MagicFormulaLongitudinal:
+        """Read the keys this model uses from an MF-Tyre ``.tir`` property file.
+
+        Unknown keys are ignored (a full MF-Tyre file has hundreds); missing required keys, values
+        that are not numbers and out-of-range values raise :class:`TyreFileError` naming the file,
+        key and value.
+        """
+        path = Path(path)
+        try:
+            text = path.read_text()
+        except OSError as err:
+            raise TyreFileError(f"{path}: cannot read tyre property file ({err})") from err
+        names = {f.name for f in dataclasses.fields(cls)}
+        values: dict[str, float] = {}
+        pattern = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)\s*=\s*([^$!]*)")
+        for line_number, line in enumerate(text.splitlines(), start=1):
+            match = pattern.match(line)
+            if not match or match.group(1).upper() not in names:
+                continue
+            key, raw = match.group(1).upper(), match.group(2).strip()
+            try:
+                values[key] = float(raw)
+            except ValueError:
+                raise TyreFileError(
+                    f"{path}, line {line_number}: {key} = {raw!r} is not a number"
+                ) from None
+        missing = [key for key in cls.REQUIRED if key not in values]
+        if missing:
+            raise TyreFileError(f"{path}: missing required key(s) {', '.join(missing)}")
+        try:
+            return cls(**values)
+        except TyreFileError as err:
+            raise TyreFileError(f"{path}: {err}") from None
+
+    def coefficients(self, fz: float) -> tuple[float, float, float, float, float, float, float]:
+        """Load-dependent Magic Formula factors (B, C, D, E, E4, SHx, SVx) at ``fz`` [N].
+
+        MF 6.2 pure longitudinal slip, zero camber, nominal inflation pressure (Pacejka 2005,
+        Eq. 4.E9-4.E18). E4 is the PEX4 factor applied as E (1 - E4 sign(kappa_x)).
+        """
+        fz0 = self.FNOMIN * self.LFZO
+        dfz = (fz - fz0) / fz0
+        c = self.PCX1 * self.LCX
+        d = (self.PDX1 + self.PDX2 * dfz) * self.LMUX * fz
+        e = (self.PEX1 + self.PEX2 * dfz + self.PEX3 * dfz * dfz) * self.LEX
+        k_slip = fz * (self.PKX1 + self.PKX2 * dfz) * math.exp(self.PKX3 * dfz) * self.LKX
+        b = k_slip / (c * d) if c * d != 0.0 else 0.0
+        sh = (self.PHX1 + self.PHX2 * dfz) * self.LHX
+        sv = fz * (self.PVX1 + self.PVX2 * dfz) * self.LVX * self.LMUX
+        return b, c, d, e, self.PEX4, sh, sv
+
+    def slip_stiffness(self, fz: float) -> float:
+        """Longitudinal slip stiffness K_x = dFx/dkappa at kappa = 0 [N] at load ``fz`` [N]."""
+        if fz <= 0.0:
+            return 0.0
+        dfz = (fz - self.FNOMIN * self.LFZO) / (self.FNOMIN * self.LFZO)
+        return fz * (self.PKX1 + self.PKX2 * dfz) * math.exp(self.PKX3 * dfz) * self.LKX
+
+    def fx(self, slip: float, fz: float) -> float:
+        """Steady-state longitudinal force Fx [N] at slip ratio ``slip`` [-] and load ``fz`` [N]."""
+        if fz <= 0.0:
+            return 0.0
+        return fx_and_slope(slip, self.coefficients(fz))[0]
+
+    def peak_fx_bound(self, fz: float) -> float:
+        """An upper bound of |Fx| [N] at load ``fz`` [N]: the peak factor |D| plus |SVx|."""
+        if fz <= 0.0:
+            return 0.0
+        _, _, d, _, _, _, sv = self.coefficients(fz)
+        return abs(d) + abs(sv)
+
+def fx_and_slope(slip: float, coefficients) -> tuple[float, float]:
+    """Magic Formula Fx [N] and dFx/dkappa [N] at ``slip`` for :meth:`coefficients` output."""
+    b, c, d, e, e4, sh, sv = coefficients
+    kx = slip + sh
+    if e4 != 0.0 and kx != 0.0:
+        e = e * (1.0 - e4 * math.copysign(1.0, kx))
+    e = min(e, 1.0)
+    bk = b * kx
+    phi = bk - e * (bk - math.atan(bk))
+    angle = c * math.atan(phi)
+    dphi = b * (1.0 - e + e / (1.0 + bk * bk))
+    return d * math.sin(angle) + sv, d * math.cos(angle) * c / (1.0 + phi * phi) * dphi
+
+
+def slip_ratio(spin_speed_mps: float, forward_speed_mps: float, low_speed_mps: float) -> float:
+    """Longitudinal slip ratio, Vella et al. (2026) Eq. 10, regularised near standstill.
+
+    Eq. 10 reads kappa = 1 - V/(Omega r_e) when Omega r_e >= V and kappa = Omega r_e / V - 1
+    otherwise; both branches equal (Omega r_e - V) / max(Omega r_e, V). Near standstill the
+    denominator is kept at least ``low_speed_mps`` (the tyre file's VXLOW), so the slip stays
+    finite and, below that speed, the force acts as a stiff viscous damper on the slip speed.
+
+    Parameters
+    ----------
+    spin_speed_mps : Omega r_e, circumferential speed of the tyre [m/s].
+    forward_speed_mps : V_x, forward speed of the wheel centre over the road [m/s].
+    low_speed_mps : regularisation speed [m/s] (> 0).
+    """
+    denominator = max(abs(spin_speed_mps), abs(forward_speed_mps), low_speed_mps)
+    return (spin_speed_mps - forward_speed_mps) / denominator
+
+
+def implicit_low_speed(
+    vx_low: float, slip_stiffness_sum_N: float, vehicle_mass_kg: float, time_step_s: float
+) -> float:
+    """Regularisation speed that makes the low-speed tyre force an implicit (backward-Euler) damper.
+
+    Below the regularisation speed v_low the tyre force is linear in the slip speed,
+    Fx = C_kappa (Omega r - V) / v_low: a viscous damper of rate c = C_kappa / v_low acting on the
+    vehicle's forward speed. Applied explicitly it is unstable once dt c / m > 2 (a locked wheel
+    at standstill then chatters). The backward-Euler damper force is c / (1 + dt c / m) times the
+    slip speed, which is the same law with v_low replaced by v_low + dt sum(C_kappa) / m. Using
+    that speed makes the explicit force equal the implicit one for the vehicle mass m, at any time
+    step; above v_low nothing changes.
+
+    Parameters
+    ----------
+    vx_low : the tyre file's VXLOW [m/s].
+    slip_stiffness_sum_N : sum over the wheels of the slip stiffness C_kappa at static load [N].
+    vehicle_mass_kg : mass moving with the deck in the forward direction [kg].
+    time_step_s : plant time step [s].
+    """
+    return vx_low + time_step_s * slip_stiffness_sum_N / vehicle_mass_kg
+
+
+@dataclasses.dataclass
+class WheelStep:
+    """Result of one implicit wheel step: end-of-step spin [rad/s] relative to the deck, brake
+    friction torque actually applied [N m], slip ratio [-] and tyre force Fx [N]."""
+
+    omega_rel_next: float
+    brake_torque: float
+    slip: float
+    fx: float
+
+
+def solve_wheel_spin(
+    tyre: MagicFormulaLongitudinal,
+    *,
+    omega_rel: float,
+    pitch_rate: float,
+    forward_speed: float,
+    fz: float,
+    rolling_radius: float,
+    lever_arm: float,
+    spin_inertia: float,
+    time_step: float,
+    drive_torque: float,
+    brake_capacity: float,
+    low_speed_mps: float | None = None,
+) -> WheelStep:
+    """Backward-Euler step of the wheel spin with tyre force and brake friction at step end.
+
+    Solves, for the end-of-step relative spin w (absolute spin Omega = w + pitch_rate),
+
+        I (w - omega_rel) / dt = T_drive + T_brake - lever_arm * Fx(kappa(Omega r_e, V), Fz)
+
+    where T_brake is Coulomb friction of capacity ``brake_capacity``: -capacity * sign(w) when the
+    wheel turns, anything in [-capacity, capacity] when it is held (w = 0). A wheel the brake can
+    hold stays exactly locked; brake friction never drives a wheel backwards. The deck's forward
+    speed and pitch rate are held at their start-of-step values (the deck is 100x heavier).
+    ``low_speed_mps`` is the slip regularisation speed (default: the tyre file's VXLOW; see
+    :func:`implicit_low_speed`).
+
+    Units: rad/s, m/s, N, m, kg m^2, s, N m.
+    """
+    if brake_capacity < 0.0:
+        raise ValueError(f"brake_capacity = {brake_capacity!r} N m: must be >= 0")
+    vx_low = tyre.VXLOW if low_speed_mps is None else low_speed_mps
+    inertia_rate = spin_inertia / time_step
+    if fz > 0.0:
+        coefficients = tyre.coefficients(fz)
+        bound = abs(drive_torque) + brake_capacity + lever_arm * tyre.peak_fx_bound(fz)
+    else:
+        coefficients = None
+        bound = abs(drive_torque) + brake_capacity
+
+    def residual(w: float) -> tuple[float, float, float, float]:
+        """g(w) = I (w - w0)/dt - T_drive + arm Fx, its slope dg/dw, slip and Fx."""
+        spin_speed = (w + pitch_rate) * rolling_radius
+        slip = slip_ratio(spin_speed, forward_speed, vx_low)
+        if coefficients is None:
+            force = slope_slip = 0.0
+        else:
+            force, slope_slip = fx_and_slope(slip, coefficients)
+        magnitude = abs(spin_speed)
+        if magnitude >= abs(forward_speed) and magnitude >= vx_low:
+            dslip = rolling_radius * forward_speed * math.copysign(1.0, spin_speed) / (
+                spin_speed * spin_speed
+            )
+        else:
+            dslip = rolling_radius / max(abs(forward_speed), vx_low)
+        g = inertia_rate * (w - omega_rel) - drive_torque + lever_arm * force
+        return g, inertia_rate + lever_arm * slope_slip * dslip, slip, force
+
+    reach = bound / inertia_rate + 1.0  # |w - w0| can be no larger than this
+    if brake_capacity == 0.0:
+        # No brake: one smooth root within reach of the current spin.
+        brake = 0.0
+        lo, hi = omega_rel - reach, omega_rel + reach
+        slip0, fx0 = 0.0, 0.0
+    else:
+        g0, _, slip0, fx0 = residual(0.0)
+        if abs(g0) <= brake_capacity:
+            return WheelStep(0.0, g0, slip0, fx0)
+        # Turning wheel: friction opposes the spin direction, which is the sign of -g0. The
+        # root of h(w) = g(w) - brake lies on that side of 0, within reach of the current spin.
+        direction = -1.0 if g0 > 0.0 else 1.0
+        brake = -direction * brake_capacity
+        far = omega_rel + direction * reach
+        if direction * far <= 0.0:
+            far = direction * reach
+        lo, hi = (0.0, far) if direction > 0 else (far, 0.0)
+    tolerance = 1e-7 * (1.0 + bound)  # N m; about 1e-8 rad/s of spin at dt = 2 ms
+    # Safeguarded Newton: start from the current spin, bisect whenever a step leaves the bracket.
+    w = min(max(omega_rel, lo), hi)
+    slip, force = slip0, fx0
+    for _ in range(50):
+        g, slope, slip, force = residual(w)
+        h = g - brake
+        if abs(h) <= tolerance:
+            break
+        if h < 0.0:
+            lo = w
+        else:
+            hi = w
+        w_next = w - h / slope if slope > 0.0 else 0.5 * (lo + hi)
+        if not (lo < w_next < hi):
+            w_next = 0.5 * (lo + hi)
+        if hi - lo < 1e-12:
+            break
+        w = w_next
+    return WheelStep(w, brake, slip, force)
+
+
+@dataclasses.dataclass(frozen=True)
+class WheelGeometry:
+    """Where a wheel sits in the plant: hub position in the deck frame D [m], its effective spin
+    inertia [kg m^2], the tyre body's index, and the indices in the plant state [q; v]."""
+
+    name: str
+    hub_in_deck_x_m: float
+    hub_in_deck_z_m: float
+    spin_inertia_kgm2: float
+    tyre_body_index: object  # pydrake BodyIndex
+    index_spin: int  # position index of the wheel's spin joint
+
+
+@dataclasses.dataclass(frozen=True)
+class DeckIndices:
+    """Position indices of the planar deck coordinates in the plant state, and nq, nv."""
+
+    x: int
+    z: int
+    pitch: int
+    num_positions: int
+    num_velocities: int
+
+
+# Per-wheel layout of the tyre_forces output.
+TYRE_FORCE_FIELDS = ("fx_N", "fz_N", "slip", "omega_abs_radps", "brake_torque_Nm")
+
+
+class TyreSystem(LeafSystem):
+    """The tyres of all wheels: Magic Formula Fx, radial spring Fz, implicit wheel-spin step.
+
+    One system for all wheels, so one Python callback per plant step serves both tyres (a
+    Python callback costs about 30 us a step here, as much as the plant's own step).
+
+    Input ports
+    -----------
+    plant_state : the plant's full state [q; v] (size nq + nv).
+    wheel_torque_commands : per wheel [drive_torque_Nm, brake_capacity_Nm] (size 2 n): motor
+        torque about the axle, signed (+ drives forward), and the friction torque the brakes can
+        apply, >= 0.
+
+    Output ports
+    ------------
+    spatial_forces : one ExternallyAppliedSpatialForce per wheel on its tyre body, applied at the
+        contact point, expressed in world (to the plant's applied_spatial_force input).
+    axle_torques : realised torque on each wheel joint, drive + brake friction [N m] (to the
+        plant's actuation input of the scooter, in wheel order).
+    tyre_forces : per wheel, TYRE_FORCE_FIELDS (size 5 n), for logging.
+
+    The outputs at the start of a plant step are the forces of that whole step (the step uses the
+    plant's time step). A non-finite state or force raises RuntimeError naming the time and the
+    quantity, instead of letting NaN propagate into the plant.
+    """
+
+    def __init__(
+        self,
+        *,
+        tyre: MagicFormulaLongitudinal,
+        wheels: tuple[WheelGeometry, ...],
+        deck: DeckIndices,
+        time_step: float,
+        low_speed_mps: float | None = None,
+    ):
+        super().__init__()
+        self.set_name("tyres")
+        self._tyre = tyre
+        self._low_speed = tyre.VXLOW if low_speed_mps is None else float(low_speed_mps)
+        self._wheels = tuple(wheels)
+        self._deck = deck
+        self._time_step = float(time_step)
+        n = len(self._wheels)
+        self._state_port = self.DeclareVectorInputPort(
+            "plant_state", deck.num_positions + deck.num_velocities
+        )
+        self._command_port = self.DeclareVectorInputPort("wheel_torque_commands", 2 * n)
+        # Per wheel: fx, fz, slip, omega_abs, brake torque, axle torque, contact radius.
+        self._cache = self.DeclareCacheEntry(
+            "tyre step",
+            ValueProducer(
+                allocate=lambda: AbstractValue.Make(np.zeros((n, 7))), calc=self._CalcStep
+            ),
+            {self.all_input_ports_ticket()},
+        )
+        self.DeclareAbstractOutputPort(
+            "spatial_forces",
+            lambda: Value[list[ExternallyAppliedSpatialForce]]([]),
+            self._CalcSpatialForces,
+            {self._cache.ticket()},
+        )
+        self.DeclareVectorOutputPort("axle_torques", n, self._CalcAxleTorques, {self._cache.ticket()})
+        self.DeclareVectorOutputPort(
+            "tyre_forces", len(TYRE_FORCE_FIELDS) * n, self._CalcTyreForces, {self._cache.ticket()}
+        )
+
+    def _CalcStep(self, context, value):
+        deck = self._deck
+        tyre = self._tyre
+        state = self._state_port.Eval(context).tolist()
+        commands = self._command_port.Eval(context).tolist()
+        nq = deck.num_positions
+        z = state[deck.z]
+        pitch = state[deck.pitch]
+        vx = state[nq + deck.x]
+        vz = state[nq + deck.z]
+        pitch_rate = state[nq + deck.pitch]
+        c, s = math.cos(pitch), math.sin(pitch)
+        out = value.get_mutable_value()
+        for i, wheel in enumerate(self._wheels):
+            omega_rel = state[nq + wheel.index_spin]
+            drive, capacity = commands[2 * i], commands[2 * i + 1]
+            if not math.isfinite(z + pitch + vx + vz + pitch_rate + omega_rel + drive + capacity):
+                raise RuntimeError(
+                    f"{wheel.name} tyre: non-finite input at t = {context.get_time():.4f} s "
+                    f"(deck z = {z} m, pitch = {pitch} rad, vx = {vx} m/s, vz = {vz} m/s, "
+                    f"pitch rate = {pitch_rate} rad/s, wheel spin = {omega_rel} rad/s, drive "
+                    f"torque = {drive} N m, brake capacity = {capacity} N m): diverged"
+                )
+            # Hub position and velocity from the planar deck state (rotation about +y by pitch):
+            # r = R_y(pitch) p_DH, v_hub = v_D + w x r with w = pitch_rate * y.
+            hx, hz = wheel.hub_in_deck_x_m, wheel.hub_in_deck_z_m
+            r_x, r_z = c * hx + s * hz, -s * hx + c * hz
+            hub_z = z + r_z
+            hub_vx = vx + pitch_rate * r_z
+            hub_vz = vz - pitch_rate * r_x
+            deflection = tyre.UNLOADED_RADIUS - hub_z
+            if deflection > 0.0:
+                fz = tyre.VERTICAL_STIFFNESS * deflection - tyre.VERTICAL_DAMPING * hub_vz
+                fz = max(fz, 0.0)
+            else:
+                fz = 0.0
+            radius = min(hub_z, tyre.UNLOADED_RADIUS)
+            step = solve_wheel_spin(
+                tyre,
+                omega_rel=omega_rel,
+                pitch_rate=pitch_rate,
+                forward_speed=hub_vx,
+                fz=fz,
+                rolling_radius=radius,
+                lever_arm=radius,
+                spin_inertia=wheel.spin_inertia_kgm2,
+                time_step=self._time_step,
+                drive_torque=drive,
+                brake_capacity=capacity,
+                low_speed_mps=self._low_speed,
+            )
+            if not math.isfinite(step.fx) or fz > 1e5:
+                raise RuntimeError(
+                    f"{wheel.name} tyre: force diverged at t = {context.get_time():.4f} s "
+                    f"(fx = {step.fx} N, fz = {fz} N, hub height = {hub_z} m)"
+                )
+            row = out[i]
+            row[0] = step.fx
+            row[1] = fz
+            row[2] = step.slip
+            row[3] = step.omega_rel_next + pitch_rate
+            row[4] = step.brake_torque
+            row[5] = drive + step.brake_torque
+            row[6] = radius
+
+    def _CalcSpatialForces(self, context, output):
+        result = self._cache.Eval(context)
+        state = self._state_port.Eval(context).tolist()
+        pitch = state[self._deck.pitch]
+        forces = []
+        for i, wheel in enumerate(self._wheels):
+            # Contact point `radius` below the hub in world; the tyre body B is rotated about y
+            # by pitch + spin angle: p_BoBq_B = R_WB^T (0, 0, -radius), R_WB = R_y(angle).
+            angle = pitch + state[wheel.index_spin]
+            radius = result[i, 6]
+            c, s = math.cos(angle), math.sin(angle)
+            force = ExternallyAppliedSpatialForce()
+            force.body_index = wheel.tyre_body_index
+            force.p_BoBq_B = np.array([s * radius, 0.0, -c * radius])
+            force.F_Bq_W = SpatialForce(np.zeros(3), np.array([result[i, 0], 0.0, result[i, 1]]))
+            forces.append(force)
+        output.set_value(forces)
+
+    def _CalcAxleTorques(self, context, output: BasicVector):
+        output.SetFromVector(self._cache.Eval(context)[:, 5])
+
+    def _CalcTyreForces(self, context, output: BasicVector):
+        output.SetFromVector(self._cache.Eval(context)[:, :5].ravel())
