@@ -1,0 +1,513 @@
+"""Rider data of Vella, Digo, Vigliani (Multibody Syst Dyn 2026), Appendix B, and helpers.
+
+Everything numeric about the rider that comes from the paper lives here, with its table:
+
+* ``SHAPES``: Table 4 (dimensions and locations of the bodies), paper's global frame in the
+  neutral standing pose: x forward, y to the rider's left, z up.
+* ``JOINT_CENTRES``: Table 4 (locations of the kinematic joints).
+* ``JOINTS``: the 13 joints of section 2.2 as chains of 1-DoF revolutes (axis per DoF, in the
+  neutral pose, where every link frame is parallel to the model frame).
+* ``reference_posture()``: Table 5 from ``sdf/rider_params.yaml``, per joint name, in radians.
+* ``load_rider_params()``: the YAML (posture + PD gains of Table 6 and documented defaults).
+* ``grip_points_in_rider_frame()``: forward kinematics of the grips relative to the soles.
+
+Conventions are explained in docs/rider-model.md.
+"""
+
+import importlib.resources
+import math
+import pathlib
+from dataclasses import dataclass, field
+
+import numpy as np
+
+# --------------------------------------------------------------------------------------------
+# Table 4 (Appendix B): bodies. Ellipsoid dimensions are semi-axes ("radii") along x, y, z of
+# the global frame; box dimensions are full edge lengths (hand: length along the segment (z),
+# breadth along x, thickness along y, see docs/rider-model.md); the neck row has two numbers
+# and is read as a cylinder (radius 0.03, length 0.05, axis z).
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Shape:
+    name: str  # geometry name inside its link
+    link: str  # rigid segment (link) the geometry belongs to
+    kind: str  # "ellipsoid" | "box" | "sphere" | "cylinder"
+    dims: tuple[float, ...]  # ellipsoid/sphere: radii; box: edge lengths x y z; cylinder: r, L
+    centre: tuple[float, float, float]  # model frame, neutral pose [m]
+    table_row: str  # row of Table 4 it comes from
+
+    def volume(self) -> float:
+        d = self.dims
+        if self.kind == "ellipsoid":
+            return 4.0 / 3.0 * math.pi * d[0] * d[1] * d[2]
+        if self.kind == "sphere":
+            return 4.0 / 3.0 * math.pi * d[0] ** 3
+        if self.kind == "box":
+            return d[0] * d[1] * d[2]
+        if self.kind == "cylinder":
+            return math.pi * d[0] ** 2 * d[1]
+        raise ValueError(self.kind)
+
+    def unit_inertia_diag(self) -> tuple[float, float, float]:
+        """Inertia about the shape's centre per unit mass, principal axes = model axes."""
+        d = self.dims
+        if self.kind == "ellipsoid":
+            a, b, c = d
+            return ((b * b + c * c) / 5, (a * a + c * c) / 5, (a * a + b * b) / 5)
+        if self.kind == "sphere":
+            r = d[0]
+            return (0.4 * r * r,) * 3
+        if self.kind == "box":
+            a, b, c = d
+            return ((b * b + c * c) / 12, (a * a + c * c) / 12, (a * a + b * b) / 12)
+        if self.kind == "cylinder":
+            r, h = d
+            t = (3 * r * r + h * h) / 12
+            return (t, t, r * r / 2)
+        raise ValueError(self.kind)
+
+
+SIDES = {"right": -1.0, "left": +1.0}  # sign of y
+
+
+def _sided(side: str) -> float:
+    return SIDES[side]
+
+
+def _build_shapes() -> list[Shape]:
+    s: list[Shape] = []
+    for side, sy in SIDES.items():
+        s += [
+            Shape(
+                f"{side}_foot_box",
+                f"{side}_foot",
+                "box",
+                (0.28, 0.23, 0.07),
+                (-0.20, 0.1 * sy, 0.02),
+                "Left/right Foot",
+            ),
+            # joint bodies: attached to the proximal segment (malleoli, femoral condyles,
+            # humeral condyles, radius/ulna styloids belong to the proximal bones)
+            Shape(
+                f"{side}_ankle_sphere",
+                f"{side}_shank",
+                "sphere",
+                (0.01,),
+                (-0.23, 0.1 * sy, 0.07),
+                "Left/right ankle",
+            ),
+            Shape(
+                f"{side}_shank_ellipsoid",
+                f"{side}_shank",
+                "ellipsoid",
+                (0.059, 0.059, 0.195),
+                (-0.23, 0.1 * sy, 0.265),
+                "Left/right lower leg",
+            ),
+            Shape(
+                f"{side}_knee_sphere",
+                f"{side}_thigh",
+                "sphere",
+                (0.06,),
+                (-0.23, 0.1 * sy, 0.46),
+                "Left/right knee",
+            ),
+            Shape(
+                f"{side}_thigh_ellipsoid",
+                f"{side}_thigh",
+                "ellipsoid",
+                (0.088, 0.088, 0.23),
+                (-0.23, 0.1 * sy, 0.69),
+                "Left/right upper leg",
+            ),
+            Shape(
+                f"{side}_upper_arm_ellipsoid",
+                f"{side}_upper_arm",
+                "ellipsoid",
+                (0.041, 0.041, 0.150),
+                (-0.23, 0.215 * sy, 1.29),
+                "Left/right arm",
+            ),
+            Shape(
+                f"{side}_elbow_sphere",
+                f"{side}_upper_arm",
+                "sphere",
+                (0.04,),
+                (-0.23, 0.215 * sy, 1.14),
+                "Left/right elbow",
+            ),
+            Shape(
+                f"{side}_forearm_ellipsoid",
+                f"{side}_forearm",
+                "ellipsoid",
+                (0.045, 0.045, 0.130),
+                (-0.23, 0.215 * sy, 1.01),
+                "Left/right forearm",
+            ),
+            Shape(
+                f"{side}_wrist_sphere",
+                f"{side}_forearm",
+                "sphere",
+                (0.02,),
+                (-0.23, 0.215 * sy, 0.88),
+                "Left/right wrist",
+            ),
+            # Table 4 hand 0.1 0.09 0.018: length 0.1 along z (wrist 0.88 -> 0.78, grip 0.77),
+            # breadth 0.09 along x, thickness 0.018 along y (palm facing medially)
+            Shape(
+                f"{side}_hand_box",
+                f"{side}_hand",
+                "box",
+                (0.09, 0.018, 0.1),
+                (-0.23, 0.215 * sy, 0.83),
+                "Left/right hand",
+            ),
+        ]
+    s += [
+        Shape(
+            "head_ellipsoid",
+            "head",
+            "ellipsoid",
+            (0.093, 0.093, 0.125),
+            (-0.23, 0.0, 1.655),
+            "Head",
+        ),
+        Shape("neck_cylinder", "head", "cylinder", (0.03, 0.05), (-0.23, 0.0, 1.53), "Neck"),
+        Shape(
+            "core_ellipsoid", "trunk", "ellipsoid", (0.158, 0.158, 0.33), (-0.23, 0.0, 1.2), "Core"
+        ),
+        Shape(
+            "chest_ellipsoid",
+            "trunk",
+            "ellipsoid",
+            (0.065, 0.170, 0.36),
+            (-0.23, 0.0, 1.41),
+            "Chest",
+        ),
+        Shape(
+            "pelvis_ellipsoid",
+            "trunk",
+            "ellipsoid",
+            (0.1, 0.15, 0.33),
+            (-0.23, 0.0, 0.87),
+            "Pelvis",
+        ),
+    ]
+    return s
+
+
+SHAPES: list[Shape] = _build_shapes()
+
+TOTAL_MASS_KG = 76.0  # real rider (issue "Anatomical rider"); the paper gives no number
+PAPER_DENSITY = 930.0  # kg/m^3, Appendix B
+
+
+def total_volume() -> float:
+    return sum(sh.volume() for sh in SHAPES)
+
+
+def density(total_mass: float = TOTAL_MASS_KG) -> float:
+    """One homogeneous density giving ``total_mass`` [kg/m^3] (about 672)."""
+    return total_mass / total_volume()
+
+
+# --------------------------------------------------------------------------------------------
+# Table 4: joint centres (model frame, neutral pose)
+# --------------------------------------------------------------------------------------------
+
+
+def joint_centre(name: str, side: str | None = None) -> np.ndarray:
+    sy = _sided(side) if side else 0.0
+    table = {
+        "ankle": (-0.23, 0.1 * sy, 0.07),
+        "knee": (-0.23, 0.1 * sy, 0.46),
+        "hip": (-0.23, 0.1 * sy, 0.92),
+        "neck": (-0.23, 0.0, 1.53),
+        "shoulder": (-0.23, 0.215 * sy, 1.44),
+        "elbow": (-0.23, 0.215 * sy, 1.14),
+        "wrist": (-0.23, 0.215 * sy, 0.88),
+        "grip": (-0.23, 0.190 * sy, 0.77),
+    }
+    return np.array(table[name], dtype=float)
+
+
+# Origin of the trunk link frame (floating base): midpoint of the hip centres.
+TRUNK_ORIGIN = np.array([-0.23, 0.0, 0.92])
+# Sole of each foot: bottom face of the foot box (centre z 0.02, height 0.07 -> z = -0.015).
+SOLE_Z = 0.02 - 0.07 / 2
+
+
+def sole_centre(side: str) -> np.ndarray:
+    return np.array([-0.20, 0.1 * _sided(side), SOLE_Z])
+
+
+# --------------------------------------------------------------------------------------------
+# Joints (section 2.2): gimbal joints (neck, shoulders, hips, ankles) as 3 revolutes in the
+# intrinsic order x, y, z of Table 5 (flexion, abduction, rotation); universal joints (elbows,
+# wrists) as 2 revolutes (q_x then q_y); knees as one revolute (q_x). Axes are given in the
+# neutral pose. L = -y is the common sagittal axis: positive = the distal end of a downward
+# segment swings forward (hip/shoulder flexion, ankle dorsiflexion, knee extension).
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Dof:
+    name: str  # joint name in the SDF, e.g. right_hip_flexion
+    axis: tuple[float, float, float]
+    table5: str  # "q_x" | "q_y" | "q_z"
+    meaning: str  # positive sense
+
+
+@dataclass(frozen=True)
+class JointSpec:
+    name: str  # e.g. right_hip
+    kind: str  # "gimbal" | "universal" | "revolute"
+    parent: str
+    child: str
+    centre: tuple[float, float, float]
+    dofs: tuple[Dof, ...]
+
+
+def _joint_specs() -> list[JointSpec]:
+    out: list[JointSpec] = []
+
+    def c(name, side=None):
+        return tuple(float(v) for v in joint_centre(name, side))
+
+    out.append(
+        JointSpec(
+            "neck",
+            "gimbal",
+            "trunk",
+            "head",
+            c("neck"),
+            (
+                Dof("neck_flexion", (0, 1, 0), "q_x", "head nods forward"),
+                Dof("neck_lateral_flexion", (-1, 0, 0), "q_y", "head tilts to the left"),
+                Dof("neck_rotation", (0, 0, 1), "q_z", "face turns to the left"),
+            ),
+        )
+    )
+    for side, sy in SIDES.items():
+        m = -sy  # +1 on the right: mirror the x and z axes so a value means the same motion
+        out += [
+            JointSpec(
+                f"{side}_hip",
+                "gimbal",
+                "trunk",
+                f"{side}_thigh",
+                c("hip", side),
+                (
+                    Dof(f"{side}_hip_flexion", (0, -1, 0), "q_x", "flexion (thigh forward)"),
+                    Dof(f"{side}_hip_abduction", (-m, 0, 0), "q_y", "abduction (thigh outward)"),
+                    Dof(f"{side}_hip_rotation", (0, 0, -m), "q_z", "external rotation"),
+                ),
+            ),
+            JointSpec(
+                f"{side}_knee",
+                "revolute",
+                f"{side}_thigh",
+                f"{side}_shank",
+                c("knee", side),
+                (
+                    Dof(
+                        f"{side}_knee_flexion",
+                        (0, -1, 0),
+                        "q_x",
+                        "extension (shank forward); Table 5 -1 deg = 1 deg of flexion",
+                    ),
+                ),
+            ),
+            JointSpec(
+                f"{side}_ankle",
+                "gimbal",
+                f"{side}_shank",
+                f"{side}_foot",
+                c("ankle", side),
+                (
+                    Dof(f"{side}_ankle_flexion", (0, -1, 0), "q_x", "dorsiflexion (toes up)"),
+                    Dof(
+                        f"{side}_ankle_abduction",
+                        (-m, 0, 0),
+                        "q_y",
+                        "eversion (sole turns outward)",
+                    ),
+                    Dof(
+                        f"{side}_ankle_rotation", (0, 0, -m), "q_z", "external rotation (toes out)"
+                    ),
+                ),
+            ),
+            JointSpec(
+                f"{side}_shoulder",
+                "gimbal",
+                "trunk",
+                f"{side}_upper_arm",
+                c("shoulder", side),
+                (
+                    Dof(f"{side}_shoulder_flexion", (0, -1, 0), "q_x", "flexion (arm forward)"),
+                    Dof(f"{side}_shoulder_abduction", (-m, 0, 0), "q_y", "abduction (arm outward)"),
+                    Dof(
+                        f"{side}_shoulder_rotation",
+                        (0, 0, -m),
+                        "q_z",
+                        "external rotation; Table 5 -29.6 deg = 29.6 deg of internal rotation",
+                    ),
+                ),
+            ),
+            JointSpec(
+                f"{side}_elbow",
+                "universal",
+                f"{side}_upper_arm",
+                f"{side}_forearm",
+                c("elbow", side),
+                (
+                    Dof(f"{side}_elbow_flexion", (0, -1, 0), "q_x", "flexion (forearm forward)"),
+                    Dof(
+                        f"{side}_elbow_rotation",
+                        (0, 0, m),
+                        "q_y",
+                        "pronation about the forearm axis (thumb inward, palm backward)",
+                    ),
+                ),
+            ),
+            JointSpec(
+                f"{side}_wrist",
+                "universal",
+                f"{side}_forearm",
+                f"{side}_hand",
+                c("wrist", side),
+                (
+                    Dof(
+                        f"{side}_wrist_deviation",
+                        (0, -1, 0),
+                        "q_x",
+                        "radial deviation (hand swings forward in the neutral pose, palm medial)",
+                    ),
+                    Dof(
+                        f"{side}_wrist_flexion",
+                        (-m, 0, 0),
+                        "q_y",
+                        "extension (hand swings outward in the neutral pose, palm medial)",
+                    ),
+                ),
+            ),
+        ]
+    return out
+
+
+JOINTS: list[JointSpec] = _joint_specs()
+
+
+def dof_names() -> list[str]:
+    return [d.name for j in JOINTS for d in j.dofs]
+
+
+# --------------------------------------------------------------------------------------------
+# Parameters (sdf/rider_params.yaml)
+# --------------------------------------------------------------------------------------------
+
+
+def model_path(name: str) -> pathlib.Path:
+    """Path of a file of the package ``scooter_drake.sdf`` (top-level sdf/ in the repo)."""
+    try:
+        p = importlib.resources.files("scooter_drake.sdf") / name
+        if p.is_file():
+            return pathlib.Path(str(p))
+    except ModuleNotFoundError:
+        pass
+    p = pathlib.Path(__file__).resolve().parents[2] / "sdf" / name
+    if not p.is_file():
+        raise FileNotFoundError(p)
+    return p
+
+
+@dataclass
+class JointGains:
+    kp: float = 0.0  # N m/rad
+    kd: float = 0.0  # N m s/rad
+    source: str = ""
+
+
+@dataclass
+class RiderParams:
+    total_mass_kg: float = TOTAL_MASS_KG
+    # Table 5, degrees, per DoF without side (applied to both sides), e.g. shoulder_flexion
+    reference_posture_deg: dict[str, float] = field(default_factory=dict)
+    # Table 5 "Grip" (hand-handlebar revolute), degrees; not a rider DoF
+    grip_angle_deg: float = 0.0
+    # per SDF joint name (both sides listed)
+    gains: dict[str, JointGains] = field(default_factory=dict)
+
+
+def load_rider_params(path: str | pathlib.Path | None = None) -> RiderParams:
+    from pydrake.common.yaml import yaml_load_typed
+
+    path = model_path("rider_params.yaml") if path is None else pathlib.Path(path)
+    return yaml_load_typed(schema=RiderParams, filename=str(path))
+
+
+def reference_posture(params: RiderParams | None = None) -> dict[str, float]:
+    """Table 5 posture: {SDF joint name: angle [rad]} for all 31 rider DoFs."""
+    params = load_rider_params() if params is None else params
+    out: dict[str, float] = {}
+    for name in dof_names():
+        key = name.removeprefix("right_").removeprefix("left_")
+        out[name] = math.radians(params.reference_posture_deg.get(key, 0.0))
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# Forward kinematics
+# --------------------------------------------------------------------------------------------
+
+
+def _build_plant(sdf_path=None):
+    from pydrake.multibody.parsing import Parser
+    from pydrake.multibody.plant import MultibodyPlant
+
+    plant = MultibodyPlant(0.0)
+    Parser(plant).AddModels(str(sdf_path or model_path("rider.sdf")))
+    plant.Finalize()
+    return plant
+
+
+def set_posture(plant, context, posture: dict[str, float], model_instance=None) -> None:
+    for name, q in posture.items():
+        if model_instance is None:
+            joint = plant.GetJointByName(name)
+        else:
+            joint = plant.GetJointByName(name, model_instance)
+        joint.set_angle(context, q)
+
+
+def grip_points_in_rider_frame(
+    posture: dict[str, float] | None = None, plant=None, model_instance=None
+) -> dict[str, np.ndarray]:
+    """Grip points (Table 4 'grip') in the sole frame for a posture (default: Table 5).
+
+    Sole frame: origin at the midpoint of the two sole centres, axes of the right sole (x forward
+    along the foot, y to the left, z up normal to the sole). Also returned: 'bar_axis_<side>',
+    the unit y axis of each hand's grip frame (the revolute axis with the handlebar) in that frame.
+    """
+    posture = reference_posture() if posture is None else posture
+    plant = _build_plant() if plant is None else plant
+    ctx = plant.CreateDefaultContext()
+    set_posture(plant, ctx, posture, model_instance)
+
+    def frame(name):
+        if model_instance is None:
+            return plant.GetFrameByName(name)
+        return plant.GetFrameByName(name, model_instance)
+
+    X_WR = frame("right_sole").CalcPoseInWorld(ctx)
+    X_WL = frame("left_sole").CalcPoseInWorld(ctx)
+    p_mid = 0.5 * (X_WR.translation() + X_WL.translation())
+    R_SW = X_WR.rotation().inverse()
+    out = {}
+    for side in SIDES:
+        X_WG = frame(f"{side}_grip").CalcPoseInWorld(ctx)
+        out[side] = R_SW.multiply(X_WG.translation() - p_mid)
+        out[f"bar_axis_{side}"] = R_SW.multiply(X_WG.rotation()).matrix()[:, 1]
+    return out
