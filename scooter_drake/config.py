@@ -7,8 +7,6 @@ maneuver with the lumped rider; a YAML file overrides any subset of fields
 resolved in the installed model folder (the top-level ``sdf/`` of the source tree).
 """
 
-from __future__ import annotations
-
 import dataclasses
 import math
 from importlib import resources
@@ -81,13 +79,20 @@ class NumericsConfig:
             raise ValueError(f"numerics time_step_s = {self.time_step_s} s: must be <= 0.05 s")
 
 
+def default_powertrain() -> PowertrainParams:
+    """The documented powertrain parameter set, ``sdf/powertrain.yaml``."""
+    return yaml_load_typed(
+        schema=PowertrainParams, filename=str(model_directory() / "powertrain.yaml")
+    )
+
+
 @dataclasses.dataclass
 class SimulationConfig:
     """Everything one simulation needs. Units in the nested dataclasses' field names."""
 
     model: ModelConfig = dataclasses.field(default_factory=ModelConfig)
     maneuver: ManeuverParams = dataclasses.field(default_factory=ManeuverParams)
-    powertrain: PowertrainParams = dataclasses.field(default_factory=PowertrainParams)
+    powertrain: PowertrainParams = dataclasses.field(default_factory=default_powertrain)
     numerics: NumericsConfig = dataclasses.field(default_factory=NumericsConfig)
     gravity_mps2: float = 9.81
 
@@ -97,12 +102,27 @@ def load_config(path: str | Path | None = None) -> SimulationConfig:
     if path is None:
         return SimulationConfig()
     path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"simulation config {str(path)!r} not found")
     try:
-        return yaml_load_typed(
+        config = yaml_load_typed(
             schema=SimulationConfig, filename=str(path), defaults=SimulationConfig()
         )
-    except (RuntimeError, ValueError) as err:
+        validate(config)
+    except (RuntimeError, ValueError, TypeError, AssertionError) as err:
         raise ValueError(f"{path}: invalid simulation config: {err}") from None
+    return config
+
+
+def validate(config) -> None:
+    """Re-run every nested dataclass's checks (YAML loading sets fields after construction)."""
+    for field in dataclasses.fields(config):
+        value = getattr(config, field.name)
+        if dataclasses.is_dataclass(value):
+            validate(value)
+    check = getattr(config, "__post_init__", None)
+    if check is not None:
+        check()
 
 
 def dump_config(config: SimulationConfig) -> str:

@@ -40,7 +40,6 @@ from scooter_drake.config import (
 from scooter_drake.systems.driver import MakeDriverProfile
 from scooter_drake.systems.powertrain import MakePowertrain
 from scooter_drake.systems.tyre import (
-    TYRE_FORCE_FIELDS,
     DeckIndices,
     MagicFormulaLongitudinal,
     TyreSystem,
@@ -199,12 +198,18 @@ def _add_tyres(builder, plant, config, indices: StateIndices, tyre, systems) -> 
     # Low-speed regularisation made implicit for the mass that moves with the deck (see
     # tyre.implicit_low_speed), with the slip stiffness at the static load of each wheel.
     context = plant.CreateDefaultContext()
-    forward_mass = 1.0 / np.linalg.inv(plant.CalcMassMatrix(context))[
-        plant.GetJointByName("deck_x").velocity_start(), plant.GetJointByName("deck_x").velocity_start()
-    ]
+    forward_mass = (
+        1.0
+        / np.linalg.inv(plant.CalcMassMatrix(context))[
+            plant.GetJointByName("deck_x").velocity_start(),
+            plant.GetJointByName("deck_x").velocity_start(),
+        ]
+    )
     weight = plant.CalcTotalMass(context) * config.gravity_mps2
     stiffness_sum = len(wheels) * tyre.slip_stiffness(weight / len(wheels))
-    low_speed = implicit_low_speed(tyre.VXLOW, stiffness_sum, forward_mass, config.numerics.time_step_s)
+    low_speed = implicit_low_speed(
+        tyre.VXLOW, stiffness_sum, forward_mass, config.numerics.time_step_s
+    )
     tyres = builder.AddSystem(
         TyreSystem(
             tyre=tyre,
@@ -259,7 +264,9 @@ def _add_loggers(builder, plant, config, systems) -> dict:
             systems["deck_accelerometer"].get_output_port(0), builder, period
         ),
     }
-    loggers["tyres"] = LogVectorOutput(systems["tyres"].GetOutputPort("tyre_forces"), builder, period)
+    loggers["tyres"] = LogVectorOutput(
+        systems["tyres"].GetOutputPort("tyre_forces"), builder, period
+    )
     for name, logger in loggers.items():
         logger.set_name(f"log_{name}")
     return loggers

@@ -51,7 +51,12 @@ def set_initial_state(built: ScooterDiagram, context) -> None:
     plant_context = plant.GetMyMutableContextFromRoot(context)
     total_mass = plant.CalcTotalMass(plant_context)
     static_deflection = total_mass * built.config.gravity_mps2 / (2 * built.tyre.VERTICAL_STIFFNESS)
-    hub_below_deck = -plant.GetJointByName("rear_wheel_spin").frame_on_parent().GetFixedPoseInBodyFrame().translation()[2]
+    hub_below_deck = (
+        -plant.GetJointByName("rear_wheel_spin")
+        .frame_on_parent()
+        .GetFixedPoseInBodyFrame()
+        .translation()[2]
+    )
     z0 = built.tyre.UNLOADED_RADIUS + hub_below_deck - static_deflection
     plant.GetJointByName("deck_z").set_translation(plant_context, z0)
 
@@ -102,6 +107,7 @@ def run(built: ScooterDiagram, context, end_time_s: float) -> None:
 
 def to_dataframe(built: ScooterDiagram, context) -> pd.DataFrame:
     """Collect the loggers of ``built`` into the documented SI-column DataFrame."""
+
     def log(name):
         return built.loggers[name].FindLog(context)
 
@@ -128,7 +134,9 @@ def to_dataframe(built: ScooterDiagram, context) -> pd.DataFrame:
         columns[f"slip_{wheel}"] = tyres[fields * number + 2]
     lengths = {name: len(values) for name, values in columns.items()}
     n = min(lengths.values())
-    frame = pd.DataFrame({name: np.asarray(values[:n], dtype=float) for name, values in columns.items()})
+    frame = pd.DataFrame(
+        {name: np.asarray(values[:n], dtype=float) for name, values in columns.items()}
+    )
     frame.attrs["t_brake_s"] = built.config.maneuver.t_brake_s
     frame.attrs["time_step_s"] = built.config.numerics.time_step_s
     return frame
@@ -142,7 +150,11 @@ def simulate(config: SimulationConfig | None = None, *, meshcat=None) -> pd.Data
     set_initial_state(built, context)
     run(built, context, config.maneuver.duration_s)
     frame = to_dataframe(built, context)
-    if not math.isclose(frame["time_s"].iloc[-1], config.maneuver.duration_s, abs_tol=config.numerics.log_period_s * 1.01):
+    if not math.isclose(
+        frame["time_s"].iloc[-1],
+        config.maneuver.duration_s,
+        abs_tol=config.numerics.log_period_s * 1.01,
+    ):
         raise SimulationDivergedError(
             f"log ends at {frame['time_s'].iloc[-1]} s, expected {config.maneuver.duration_s} s"
         )

@@ -10,14 +10,12 @@ steps at t_b are ramps of ``STEP_WIDTH_S`` ending at t_b, so every sample at or 
 already holds the braking command, as :func:`commands_at` defines.
 """
 
-from __future__ import annotations
-
 import dataclasses
 import math
 
 import numpy as np
-from pydrake.trajectories import PiecewisePolynomial
 from pydrake.systems.primitives import TrajectorySource
+from pydrake.trajectories import PiecewisePolynomial
 
 BRAKING_LEVELS = {"heavy": 1.0, "medium": 0.5, "light": 0.2}
 STEP_WIDTH_S = 1e-6  # duration of the command steps at t_b [s], far below any time step

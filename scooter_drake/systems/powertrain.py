@@ -16,8 +16,6 @@ The characteristic is a closed-form expression, so the system is Drake's C++
 ``SymbolicVectorSystem`` built from it: no Python callback runs during a simulation.
 """
 
-from __future__ import annotations
-
 import dataclasses
 import math
 
@@ -61,7 +59,9 @@ class PowertrainParams:
                 raise ValueError(f"powertrain parameter {field.name} = {value!r}: must be >= 0")
         for name in ("speedometer_radius_m", "cutoff_speed_kmh", "motor_peak_power_W"):
             if getattr(self, name) <= 0:
-                raise ValueError(f"powertrain parameter {name} = {getattr(self, name)}: must be > 0")
+                raise ValueError(
+                    f"powertrain parameter {name} = {getattr(self, name)}: must be > 0"
+                )
         if self.fade_kmh >= self.cutoff_speed_kmh:
             raise ValueError(
                 f"powertrain fade_kmh = {self.fade_kmh} must be below cutoff_speed_kmh = "

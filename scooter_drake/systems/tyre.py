@@ -164,6 +164,7 @@ class MagicFormulaLongitudinal:
         _, _, d, _, _, _, sv = self.coefficients(fz)
         return abs(d) + abs(sv)
 
+
 def fx_and_slope(slip: float, coefficients) -> tuple[float, float]:
     """Magic Formula Fx [N] and dFx/dkappa [N] at ``slip`` for :meth:`coefficients` output."""
     b, c, d, e, e4, sh, sv = coefficients
@@ -281,8 +282,11 @@ def solve_wheel_spin(
             force, slope_slip = fx_and_slope(slip, coefficients)
         magnitude = abs(spin_speed)
         if magnitude >= abs(forward_speed) and magnitude >= vx_low:
-            dslip = rolling_radius * forward_speed * math.copysign(1.0, spin_speed) / (
-                spin_speed * spin_speed
+            dslip = (
+                rolling_radius
+                * forward_speed
+                * math.copysign(1.0, spin_speed)
+                / (spin_speed * spin_speed)
             )
         else:
             dslip = rolling_radius / max(abs(forward_speed), vx_low)
@@ -418,7 +422,9 @@ class TyreSystem(LeafSystem):
             self._CalcSpatialForces,
             {self._cache.ticket()},
         )
-        self.DeclareVectorOutputPort("axle_torques", n, self._CalcAxleTorques, {self._cache.ticket()})
+        self.DeclareVectorOutputPort(
+            "axle_torques", n, self._CalcAxleTorques, {self._cache.ticket()}
+        )
         self.DeclareVectorOutputPort(
             "tyre_forces", len(TYRE_FORCE_FIELDS) * n, self._CalcTyreForces, {self._cache.ticket()}
         )

@@ -1,0 +1,132 @@
+"""Command line: ``scooter-drake SUBCOMMAND ...``. Argument parsing only; the work is elsewhere.
+
+Sub-commands
+------------
+simulate   run a braking maneuver and write its DataFrame (CSV/Parquet) and a figure (PNG)
+check      validate a measured run or a data set folder and print a summary
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+EXIT_BAD_INPUT = 2
+EXIT_FAILED = 1
+
+
+class _Parser(argparse.ArgumentParser):
+    """ArgumentParser whose errors are one line on stderr, no usage dump, no traceback."""
+
+    def error(self, message):
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def _braking_level(text: str) -> float:
+    from scooter_drake.systems.driver import braking_level_value
+
+    try:
+        return braking_level_value(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"{text!r} must be > 0")
+    return value
+
+
+def _output_path(text: str) -> Path:
+    path = Path(text)
+    if path.suffix.lower() not in (".csv", ".parquet", ".pq"):
+        raise argparse.ArgumentTypeError(f"{text!r}: output must end in .csv or .parquet")
+    return path
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="scooter-drake", description=__doc__.split("\n")[0])
+    sub = parser.add_subparsers(dest="command", parser_class=_Parser)
+    sim = sub.add_parser("simulate", help="simulate a braking maneuver")
+    sim.add_argument(
+        "--braking",
+        type=_braking_level,
+        default=None,
+        help="braking level: heavy (S_b = 1), medium (0.5), light (0.2) or a number in [0, 1]; "
+        "default heavy",
+    )
+    sim.add_argument(
+        "--config", type=Path, help="simulation config YAML (fields override defaults)"
+    )
+    sim.add_argument("--out", type=_output_path, default=Path("run.csv"), help="CSV or Parquet")
+    sim.add_argument("--figure", type=Path, help="figure path (default: --out with .png)")
+    sim.add_argument("--time-step", type=_positive_float, help="plant time step [s]")
+    check = sub.add_parser("check", help="validate a measured run or data set")
+    check.add_argument("path", type=Path, help="run file (CSV/Parquet with YAML sidecar) or folder")
+    return parser
+
+
+def _simulate(args) -> int:
+    from scooter_drake.config import load_config
+    from scooter_drake.io import write_frame
+    from scooter_drake.simulate import SimulationDivergedError, simulate
+    from scooter_drake.viz import plot_maneuver, save_figure
+
+    try:
+        config = load_config(args.config)
+    except (OSError, ValueError) as err:
+        print(f"scooter-drake simulate: {err}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    if args.braking is not None:
+        config.maneuver.braking_level = args.braking
+    if args.time_step is not None:
+        config.numerics.time_step_s = args.time_step
+    try:
+        frame = simulate(config)
+    except (SimulationDivergedError, ValueError) as err:
+        print(f"scooter-drake simulate: {err}", file=sys.stderr)
+        return EXIT_FAILED
+    write_frame(frame, args.out)
+    figure_path = args.figure or args.out.with_suffix(".png")
+    level = config.maneuver.braking_level
+    fig = plot_maneuver(frame, title=f"braking maneuver, S_b = {level:g}")
+    save_figure(fig, figure_path)
+    t_b = config.maneuver.t_brake_s
+    speed_at_brake = float(frame.loc[frame["time_s"] <= t_b, "speed_mps"].iloc[-1])
+    print(
+        f"wrote {args.out} ({len(frame)} samples) and {figure_path}; "
+        f"speed at t_b = {t_b:g} s: {speed_at_brake * 3.6:.2f} km/h"
+    )
+    return 0
+
+
+def _check(args) -> int:
+    from scooter_drake.runs import RunFormatError
+    from scooter_drake.runs.check import check_path
+
+    try:
+        print(check_path(args.path))
+    except (RunFormatError, OSError) as err:
+        print(f"scooter-drake check: {err}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    parser = build_parser()
+    # No sub-command: the main job, simulate, with whatever options follow.
+    if not argv or (argv[0].startswith("-") and argv[0] not in ("-h", "--help")):
+        argv = ["simulate", *argv]
+    args = parser.parse_args(argv)
+    handlers = {"simulate": _simulate, "check": _check}
+    return handlers[args.command](args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

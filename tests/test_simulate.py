@@ -1,0 +1,247 @@
+"""Closed-loop runs of the scooter with the lumped rider: physical checks of whole maneuvers."""
+
+import dataclasses
+import math
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pandas as pd
+import pytest
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import MultibodyPlant
+
+from scooter_drake.config import (
+    PACKAGE_PREFIX,
+    SimulationConfig,
+    load_config,
+    resolve_model_path,
+)
+from scooter_drake.diagram import MakeScooterDiagram
+from scooter_drake.simulate import SimulationDivergedError, set_initial_state, simulate
+
+LOCK_THRESHOLD_RADPS = 0.05  # far below the 0.5 rad/s creep of a soft brake model
+STOP_SPEED_MPS = 0.05
+
+
+def _lock_samples(frame, wheel, t_b):
+    """Samples after t_b where the wheel is held (|omega| < threshold) while the scooter moves."""
+    after = frame[frame.time_s >= t_b]
+    held = (after[f"omega_{wheel}_radps"].abs() < LOCK_THRESHOLD_RADPS) & (after.speed_mps > 0.5)
+    return after[held]
+
+
+@pytest.fixture(scope="module")
+def runs():
+    """The three paper levels with default settings (about 5 s each)."""
+    results = {}
+    for name, level in (("heavy", 1.0), ("medium", 0.5), ("light", 0.2)):
+        config = SimulationConfig()
+        config.maneuver.braking_level = level
+        results[name] = simulate(config)
+    return results
+
+
+def test_scooter_model_matches_table_3():
+    """Masses of the paper's Table 3 and the 5 DoF of the in-plane scooter."""
+    plant = MultibodyPlant(0.0)
+    Parser(plant).AddModels(str(resolve_model_path(PACKAGE_PREFIX + "scooter.sdf")))
+    plant.Finalize()
+    assert plant.num_positions() == 5 and plant.num_velocities() == 5
+    context = plant.CreateDefaultContext()
+    # Table 3: deck 6.970 + rear mudguard 0.180 + upper column 1.550 + lower column 0.932 +
+    # front mudguard 0.05; motor 3.085 + tyre 0.482; rear wheel 0.551 + disc 0.225 + tyre 0.482.
+    assert plant.CalcTotalMass(context) == pytest.approx(14.507, abs=1e-9)
+    front = ["front_motor", "front_tyre"]
+    front_mass = sum(plant.GetBodyByName(n).default_mass() for n in front)
+    assert front_mass == pytest.approx(3.567, abs=1e-9)
+
+
+def test_hub_kinematics_of_tyre_system_match_plant():
+    """The tyre system's analytic hub position equals Drake's kinematics at a tilted deck."""
+    built = MakeScooterDiagram(SimulationConfig())
+    plant = built.plant
+    context = plant.CreateDefaultContext()
+    plant.GetJointByName("deck_x").set_translation(context, 1.3)
+    plant.GetJointByName("deck_z").set_translation(context, 0.2)
+    plant.GetJointByName("deck_pitch").set_angle(context, 0.15)
+    for wheel in ("front", "rear"):
+        joint = plant.GetJointByName(f"{wheel}_wheel_spin")
+        p_DH = joint.frame_on_parent().GetFixedPoseInBodyFrame().translation()
+        expected = plant.CalcPointsPositions(
+            context, plant.GetFrameByName("deck"), p_DH.reshape(3, 1), plant.world_frame()
+        ).ravel()
+        c, s = math.cos(0.15), math.sin(0.15)
+        analytic = np.array([1.3 + c * p_DH[0] + s * p_DH[2], 0.0, 0.2 - s * p_DH[0] + c * p_DH[2]])
+        np.testing.assert_allclose(analytic, expected, atol=1e-12)
+
+
+def test_speed_at_braking_onset_is_the_cutoff(runs):
+    for name, frame in runs.items():
+        t_b = frame.attrs["t_brake_s"]
+        speed = np.interp(t_b, frame.time_s, frame.speed_mps) * 3.6
+        assert speed == pytest.approx(25.0, abs=1.0), name
+
+
+def test_heavy_braking_locks_rear_only(runs):
+    frame = runs["heavy"]
+    t_b = frame.attrs["t_brake_s"]
+    rear = _lock_samples(frame, "rear", t_b)
+    # Sustained: at least 1 s of consecutive 5 ms samples with the rear held.
+    assert len(rear) * 0.005 >= 1.0
+    assert np.all(np.diff(rear.time_s.to_numpy()) < 0.0051)
+    assert len(_lock_samples(frame, "front", t_b)) == 0
+
+
+@pytest.mark.parametrize("name", ["medium", "light"])
+def test_medium_and_light_do_not_lock(runs, name):
+    frame = runs[name]
+    t_b = frame.attrs["t_brake_s"]
+    assert len(_lock_samples(frame, "rear", t_b)) == 0
+    assert len(_lock_samples(frame, "front", t_b)) == 0
+
+
+def test_every_level_stops_and_heavier_stops_sooner(runs):
+    stop_times = {}
+    for name, frame in runs.items():
+        t_b = frame.attrs["t_brake_s"]
+        after = frame[frame.time_s >= t_b]
+        stopped = after[after.speed_mps.abs() < STOP_SPEED_MPS]
+        assert len(stopped) > 0, name
+        stop_times[name] = stopped.time_s.iloc[0] - t_b
+        last_second = frame[frame.time_s > frame.time_s.iloc[-1] - 1.0]
+        assert last_second.speed_mps.abs().max() < STOP_SPEED_MPS, name
+    assert stop_times["heavy"] < stop_times["medium"] < stop_times["light"]
+
+
+def test_deceleration_matches_tyre_forces(runs):
+    """Newton's second law: after the onset transient, m a = sum of tyre Fx."""
+    frame = runs["medium"]
+    t_b = frame.attrs["t_brake_s"]
+    window = frame[(frame.time_s > t_b + 1.0) & (frame.time_s < t_b + 2.5)]
+    mass = 14.507 + 76.0
+    acceleration = np.gradient(window.speed_mps.to_numpy(), window.time_s.to_numpy())
+    force = (window.fx_front_N + window.fx_rear_N).to_numpy()
+    # The wheels' spin inertia takes a small share of the tyre force: allow 3 %.
+    np.testing.assert_allclose(mass * acceleration.mean(), force.mean(), rtol=0.03)
+
+
+def test_accelerometer_reads_gravity_along_pitched_deck(runs):
+    """At rest, the deck accelerometer's specific force along x is -g sin(pitch)."""
+    frame = runs["heavy"]
+    rest = frame[(frame.time_s > 5.0) & (frame.time_s < 9.0)]
+    expected = -9.81 * np.sin(rest.pitch_deck_rad.to_numpy())
+    assert np.abs(expected).max() > 1e-3  # the rider's offset CoM pitches the deck
+    np.testing.assert_allclose(rest.ax_deck_mps2.to_numpy(), expected, atol=2e-4)
+
+
+def _short_config(**numerics):
+    config = SimulationConfig()
+    config.maneuver.standstill_s = 0.5
+    config.maneuver.throttle_ramp_s = 2.0
+    config.maneuver.acceleration_s = 9.0
+    config.maneuver.braking_s = 2.5
+    config.numerics = dataclasses.replace(config.numerics, **numerics)
+    return config
+
+
+def test_locked_wheel_does_not_chatter_at_plant_rate():
+    """Log every plant step through a rear lock: no period-2 limit cycle, the scooter stops.
+
+    drake-notes: an explicit tyre made the locked wheel flip between about -62 and -2 rad/s every
+    step while the scooter kept rolling; a logger at 10 ms saw only one phase.
+    """
+    config = _short_config(time_step_s=0.002, log_period_s=0.002)
+    frame = simulate(config)
+    t_b = config.maneuver.t_brake_s
+    assert np.all(np.diff(frame.time_s.to_numpy())[1:] == pytest.approx(0.002))
+    locked = _lock_samples(frame, "rear", t_b)
+    assert len(locked) * 0.002 >= 0.5
+    during = frame[
+        (frame.time_s >= locked.time_s.iloc[0]) & (frame.time_s <= locked.time_s.iloc[-1])
+    ]
+    assert during.omega_rear_radps.abs().max() < LOCK_THRESHOLD_RADPS
+    step_changes = np.abs(np.diff(during.omega_rear_radps.to_numpy()))
+    assert step_changes.max() < 0.01  # rad/s per step
+    assert abs(frame.speed_mps.iloc[-1]) < STOP_SPEED_MPS
+
+
+def test_same_config_gives_identical_output():
+    config = _short_config()
+    first = simulate(config)
+    second = simulate(config)
+    pd.testing.assert_frame_equal(first, second, check_exact=True)
+
+
+def test_divergence_names_time_and_quantity():
+    # A 50 ms step is far beyond the tyre's radial spring (natural period about 0.13 s).
+    config = _short_config(time_step_s=0.05, log_period_s=0.05)
+    with pytest.raises(SimulationDivergedError, match=r"t = \d+\.\d+ s.*(deck|wheel|tyre|fz)"):
+        simulate(config)
+
+
+def test_initial_state_is_near_static_equilibrium():
+    built = MakeScooterDiagram(SimulationConfig())
+    context = built.diagram.CreateDefaultContext()
+    set_initial_state(built, context)
+    forces = (
+        built.systems["tyres"]
+        .GetOutputPort("tyre_forces")
+        .Eval(built.systems["tyres"].GetMyContextFromRoot(context))
+    )
+    total_fz = forces[1] + forces[6]
+    assert total_fz == pytest.approx((14.507 + 76.0) * 9.81, rel=1e-6)
+
+
+def test_config_yaml_overrides_and_rejects_bad_values(tmp_path):
+    good = tmp_path / "cfg.yaml"
+    good.write_text("maneuver:\n  braking_level: 0.3\nnumerics:\n  time_step_s: 0.001\n")
+    config = load_config(good)
+    assert config.maneuver.braking_level == 0.3
+    assert config.numerics.time_step_s == 0.001
+    assert config.maneuver.standstill_s == 10.0  # default kept
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("maneuver:\n  braking_level: 1.5\n")
+    with pytest.raises(ValueError, match="braking_level"):
+        load_config(bad)
+
+
+def _cli(args, cwd):
+    env = dict(os.environ)
+    command = [sys.executable, "-m", "scooter_drake.cli", *args]
+    return subprocess.run(command, cwd=cwd, env=env, capture_output=True, text=True, timeout=300)
+
+
+def test_cli_simulate_writes_csv_and_png_from_another_directory(tmp_path):
+    config = tmp_path / "short.yaml"
+    config.write_text(
+        "maneuver:\n  standstill_s: 0.5\n  throttle_ramp_s: 2.0\n  acceleration_s: 9.0\n"
+        "  braking_s: 2.0\n"
+    )
+    result = _cli(
+        ["simulate", "--braking", "medium", "--config", str(config), "--out", "r.csv"], tmp_path
+    )
+    assert result.returncode == 0, result.stderr
+    frame = pd.read_csv(tmp_path / "r.csv")
+    assert {"time_s", "omega_front_radps", "ax_deck_mps2", "slip_rear"} <= set(frame.columns)
+    assert frame.brake.max() == 0.5
+    assert (tmp_path / "r.png").stat().st_size > 10_000
+
+
+@pytest.mark.parametrize(
+    "args, word",
+    [
+        (["simulate", "--braking", "hard"], "braking"),
+        (["simulate", "--braking", "1.5"], "[0, 1]"),
+        (["simulate", "--out", "run.txt"], ".csv"),
+        (["simulate", "--time-step", "-1"], "> 0"),
+        (["simulate", "--config", "missing.yaml"], "missing.yaml"),
+    ],
+)
+def test_cli_bad_arguments_get_one_clear_line(tmp_path, args, word):
+    result = _cli(args, tmp_path)
+    assert result.returncode == 2
+    assert "Traceback" not in result.stderr
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and word in lines[0]
