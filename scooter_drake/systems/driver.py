@@ -91,18 +91,41 @@ def commands_at(params: ManeuverParams, time_s: float) -> tuple[float, float]:
 
 
 def command_trajectory(params: ManeuverParams) -> PiecewisePolynomial:
-    """[S_a, S_b] as a piecewise-linear trajectory over [0, duration]."""
-    t_b = params.t_brake_s
-    t_ramp_start = params.standstill_s
-    t_ramp_end = params.standstill_s + params.throttle_ramp_s
-    breaks = [0.0, t_ramp_start, t_ramp_end, t_b - STEP_WIDTH_S, t_b, params.duration_s]
-    # Drop repeated break points (zero-length standstill or ramp).
-    times = [breaks[0]]
-    for t in breaks[1:]:
-        if t > times[-1] + 1e-12:
-            times.append(t)
-    values = np.array([[*commands_at(params, t)] for t in times]).T
-    return PiecewisePolynomial.FirstOrderHold(times, values)
+    """[S_a, S_b] as a piecewise-linear trajectory over [0, duration] equal to :func:`commands_at`.
+
+    At each phase boundary the command is continuous, or steps within ``STEP_WIDTH_S``: a step
+    to the value at the boundary ends at the boundary (at t_b the brake is already on), a step to
+    the value after it starts at the boundary (a zero-length throttle ramp).
+    """
+    keys = sorted(
+        {
+            0.0,
+            params.standstill_s,
+            params.standstill_s + params.throttle_ramp_s,
+            params.t_brake_s,
+            params.duration_s,
+        }
+    )
+    tolerance = 1e-9
+    probe = STEP_WIDTH_S / 10.0
+    times: list[float] = []
+    values: list[tuple[float, float]] = []
+
+    def add(time: float) -> None:
+        if not times or time > times[-1] + tolerance:
+            times.append(time)
+            values.append(commands_at(params, time))
+
+    for key in keys:
+        at = np.array(commands_at(params, key))
+        left = np.array(commands_at(params, key - probe)) if key > 0 else at
+        right = np.array(commands_at(params, key + probe)) if key < params.duration_s else at
+        if not np.allclose(left, at, atol=1e-6):
+            add(key - STEP_WIDTH_S)  # step ending at the boundary
+        add(key)
+        if not np.allclose(right, at, atol=1e-6):
+            add(key + STEP_WIDTH_S)  # step starting at the boundary
+    return PiecewisePolynomial.FirstOrderHold(times, np.array(values).T)
 
 
 def MakeDriverProfile(params: ManeuverParams) -> TrajectorySource:

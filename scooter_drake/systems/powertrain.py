@@ -80,7 +80,10 @@ def motor_torque_expression(params: PowertrainParams, throttle, omega_front) -> 
     omega_fade = omega_cut * (1.0 - params.fade_kmh / params.cutoff_speed_kmh)
     power_limited = params.motor_peak_power_W / max(omega_front, 1e-6)
     torque = min(params.motor_peak_torque_Nm, power_limited)
-    fade = min(1.0, max(0.0, (omega_cut - omega_front) / (omega_cut - omega_fade)))
+    if params.fade_kmh > 0.0:
+        fade = min(1.0, max(0.0, (omega_cut - omega_front) / (omega_cut - omega_fade)))
+    else:
+        fade = 1.0  # hard cut-off
     level = min(1.0, max(0.0, throttle))
     return if_then_else(omega_front >= omega_cut, 0.0, level * torque * fade)
 

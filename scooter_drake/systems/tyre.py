@@ -81,7 +81,15 @@ class MagicFormulaLongitudinal:
     REQUIRED = ("FNOMIN", "UNLOADED_RADIUS", "VERTICAL_STIFFNESS", "PCX1", "PDX1", "PKX1")
 
     def __post_init__(self):
-        for key in ("FNOMIN", "UNLOADED_RADIUS", "VERTICAL_STIFFNESS", "PCX1", "PDX1", "VXLOW"):
+        for key in (
+            "FNOMIN",
+            "UNLOADED_RADIUS",
+            "VERTICAL_STIFFNESS",
+            "PCX1",
+            "PDX1",
+            "PKX1",
+            "VXLOW",
+        ):
             value = getattr(self, key)
             if not (math.isfinite(value) and value > 0):
                 raise TyreFileError(f"tyre parameter {key} = {value!r}: must be finite and > 0")
