@@ -4,6 +4,7 @@ Sub-commands
 ------------
 simulate   run a braking maneuver and write its DataFrame (CSV/Parquet) and a figure (PNG)
 check      validate a measured run or a data set folder and print a summary
+rig        virtual test rig: write a measured campaign (3 levels x 3 repetitions) from a truth model
 """
 
 from __future__ import annotations
@@ -68,7 +69,34 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--time-step", type=_positive_float, help="plant time step [s]")
     check = sub.add_parser("check", help="validate a measured run or data set")
     check.add_argument("path", type=Path, help="run file (CSV/Parquet with YAML sidecar) or folder")
+    rig = sub.add_parser("rig", help="write a virtual measured campaign")
+    rig.add_argument("--out", type=Path, default=Path("rig_data"), help="data set folder")
+    rig.add_argument("--seed", type=int, default=None, help="random seed (default fixed)")
+    rig.add_argument("--repetitions", type=int, default=None, help="runs per level (default 3)")
+    rig.add_argument("--workers", type=int, default=2, help="parallel processes (default 2)")
+    rig.add_argument("--config", type=Path, help="truth simulation config YAML")
+    rig.add_argument("--overwrite", action="store_true", help="replace an existing data set")
     return parser
+
+
+def _rig(args) -> int:
+    from scooter_drake.config import load_config
+    from scooter_drake.runs.rig import RigConfig, timed_rig
+
+    try:
+        truth = load_config(args.config)
+        options = {"truth": truth}
+        if args.seed is not None:
+            options["seed"] = args.seed
+        if args.repetitions is not None:
+            options["repetitions"] = args.repetitions
+        config = RigConfig(**options)
+        paths, wall = timed_rig(config, args.out, workers=args.workers, overwrite=args.overwrite)
+    except (OSError, ValueError) as err:
+        print(f"scooter-drake rig: {err}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    print(f"wrote {len(paths)} runs to {args.out} in {wall:.1f} s")
+    return 0
 
 
 def _simulate(args) -> int:
@@ -124,7 +152,7 @@ def main(argv: list[str] | None = None) -> int:
     if not argv or (argv[0].startswith("-") and argv[0] not in ("-h", "--help")):
         argv = ["simulate", *argv]
     args = parser.parse_args(argv)
-    handlers = {"simulate": _simulate, "check": _check}
+    handlers = {"simulate": _simulate, "check": _check, "rig": _rig}
     return handlers[args.command](args)
 
 

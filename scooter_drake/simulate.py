@@ -142,10 +142,16 @@ def to_dataframe(built: ScooterDiagram, context) -> pd.DataFrame:
     return frame
 
 
-def simulate(config: SimulationConfig | None = None, *, meshcat=None) -> pd.DataFrame:
-    """Simulate the maneuver of ``config`` (default: heavy braking) and return the DataFrame."""
+def simulate(
+    config: SimulationConfig | None = None, *, meshcat=None, extra_systems=()
+) -> pd.DataFrame:
+    """Simulate the maneuver of ``config`` (default: heavy braking) and return the DataFrame.
+
+    ``extra_systems``: hooks that add components to the diagram (see ``diagram.ExtraSystems``),
+    e.g. physical effects of a virtual test rig's truth model.
+    """
     config = config or SimulationConfig()
-    built = MakeScooterDiagram(config, meshcat=meshcat)
+    built = MakeScooterDiagram(config, meshcat=meshcat, extra_systems=tuple(extra_systems))
     context = built.diagram.CreateDefaultContext()
     set_initial_state(built, context)
     run(built, context, config.maneuver.duration_s)

@@ -312,6 +312,8 @@ def detect_braking_onset(
     kwargs = dict(
         baseline_s=baseline_s, guard_s=guard_s, k_sigma=k_sigma, min_drop_sigma=min_drop_sigma
     )
+    df = _crop_to_cruise_and_braking(df)
+    t = df[TIME].to_numpy(dtype=np.float64)
     if method in ("auto", "ax") and "ax_deck_mps2" in df.columns:
         return _onset_from_drop(t, df["ax_deck_mps2"].to_numpy(dtype=np.float64), **kwargs)
     if method == "ax":
@@ -322,6 +324,32 @@ def detect_braking_onset(
     smooth = lowpass(df[[TIME, *wheels]], wheels, cutoff_hz=wheel_cutoff_hz)
     omega = smooth[wheels].to_numpy().mean(axis=1)
     return _onset_from_drop(t, np.gradient(omega, t), **kwargs)
+
+
+def _crop_to_cruise_and_braking(
+    df: pd.DataFrame, *, before_s: float = 3.0, after_s: float = 2.0, fraction: float = 0.02
+) -> pd.DataFrame:
+    """The part of a whole-maneuver record around the end of the top-speed cruise.
+
+    A record of the paper's maneuver starts at standstill (start-up transients, then the
+    acceleration), which the onset detector must not take for its cruise baseline. The
+    braking onset lies just before the last sample at which the low-passed wheel speed is
+    within ``fraction`` of its maximum (at the lightest braking, 0.84 m/s^2, that is about
+    0.2 s after t_b). The record is cut to [that time - before_s, that time + after_s]; records
+    without wheel speeds, or already shorter than that, are returned unchanged.
+    """
+    wheels = [c for c in ("omega_front_radps", "omega_rear_radps") if c in df.columns]
+    t = df[TIME].to_numpy(dtype=np.float64)
+    if not wheels or t[-1] - t[0] <= before_s + after_s:
+        return df
+    smooth = lowpass(df[[TIME, *wheels]], wheels, cutoff_hz=5.0)[wheels].to_numpy().max(axis=1)
+    top = float(np.max(smooth))
+    if not top > 0.0:
+        return df
+    last = int(np.flatnonzero(smooth >= (1.0 - fraction) * top)[-1])
+    t_last = t[last]
+    keep = (t >= t_last - before_s) & (t <= t_last + after_s)
+    return df.loc[keep].reset_index(drop=True)
 
 
 # ----------------------------------------------------------------------------------------
