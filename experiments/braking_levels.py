@@ -1,6 +1,6 @@
 """Simulate the paper's three braking levels and print their braking metrics (README table).
 
-    python experiments/braking_levels.py [--figure docs/figures/heavy_lumped.png]
+python experiments/braking_levels.py [--figure docs/figures/heavy_lumped.png]
 """
 
 import argparse
