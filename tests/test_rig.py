@@ -86,3 +86,24 @@ def test_run_variation_changes_level_and_onset():
     heavy = [p for p in plan if p.level == "heavy"]
     assert len({p.t_brake_s for p in heavy}) == 3  # onset time jitters between repetitions
     assert all(0.0 <= p.braking_level <= 1.0 for p in plan)
+
+
+def test_check_command_summarises_and_rejects(campaign, tmp_path):
+    import shutil
+    import subprocess
+    import sys
+
+    _, folder, _ = campaign
+    command = [sys.executable, "-m", "scooter_drake.cli", "check"]
+    good = subprocess.run([*command, str(folder)], capture_output=True, text=True, timeout=120)
+    assert good.returncode == 0, good.stderr
+    assert "runs: 3" in good.stdout
+    broken = tmp_path / "broken"
+    shutil.copytree(folder, broken)
+    run_file = broken / "heavy_1.csv"
+    lines = run_file.read_text().splitlines()
+    lines[10] = lines[10].replace(lines[10].split(",")[1], "nan", 1)
+    run_file.write_text("\n".join(lines) + "\n")
+    bad = subprocess.run([*command, str(broken)], capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2
+    assert "heavy_1.csv" in bad.stderr and "Traceback" not in bad.stderr

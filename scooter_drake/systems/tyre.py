@@ -280,24 +280,47 @@ def solve_wheel_spin(
         coefficients = None
         bound = abs(drive_torque) + brake_capacity
 
+    if coefficients is None:
+        b = c = d = e = e4 = sh = sv = 0.0
+    else:
+        b, c, d, e, e4, sh, sv = coefficients
+    atan, sin, cos = math.atan, math.sin, math.cos
+    abs_v = abs(forward_speed)
+
     def residual(w: float) -> tuple[float, float, float, float]:
-        """g(w) = I (w - w0)/dt - T_drive + arm Fx, its slope dg/dw, slip and Fx."""
+        """g(w) = I (w - w0)/dt - T_drive + arm Fx, its slope dg/dw, slip and Fx.
+
+        The slip ratio (:func:`slip_ratio`) and the Magic Formula (:func:`fx_and_slope`) are
+        written out here: this runs a few times per wheel per plant step.
+        """
         spin_speed = (w + pitch_rate) * rolling_radius
-        slip = slip_ratio(spin_speed, forward_speed, vx_low)
-        if coefficients is None:
-            force = slope_slip = 0.0
-        else:
-            force, slope_slip = fx_and_slope(slip, coefficients)
         magnitude = abs(spin_speed)
-        if magnitude >= abs(forward_speed) and magnitude >= vx_low:
+        if magnitude >= abs_v and magnitude >= vx_low:
+            slip = (spin_speed - forward_speed) / magnitude
             dslip = (
                 rolling_radius
                 * forward_speed
-                * math.copysign(1.0, spin_speed)
+                * (1.0 if spin_speed > 0.0 else -1.0)
                 / (spin_speed * spin_speed)
             )
         else:
-            dslip = rolling_radius / max(abs(forward_speed), vx_low)
+            denominator = abs_v if abs_v > vx_low else vx_low
+            slip = (spin_speed - forward_speed) / denominator
+            dslip = rolling_radius / denominator
+        if d == 0.0:
+            force = slope_slip = 0.0
+        else:
+            kx = slip + sh
+            ee = e * (1.0 - e4 * (1.0 if kx > 0.0 else -1.0)) if (e4 != 0.0 and kx != 0.0) else e
+            if ee > 1.0:
+                ee = 1.0
+            bk = b * kx
+            phi = bk - ee * (bk - atan(bk))
+            angle = c * atan(phi)
+            force = d * sin(angle) + sv
+            slope_slip = (
+                d * cos(angle) * c / (1.0 + phi * phi) * b * (1.0 - ee + ee / (1.0 + bk * bk))
+            )
         g = inertia_rate * (w - omega_rel) - drive_torque + lever_arm * force
         return g, inertia_rate + lever_arm * slope_slip * dslip, slip, force
 
