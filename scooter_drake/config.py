@@ -50,16 +50,33 @@ class ModelConfig:
 
     scooter_sdf: str = PACKAGE_PREFIX + "scooter.sdf"
     tyre_file: str = PACKAGE_PREFIX + "scooter_tyre.tir"
-    rider: str = "lumped"  # "lumped": one rigid body welded to the deck
+    rider: str = "lumped"  # "lumped": one rigid body welded to the deck; "anatomical": 37 DoF
     lumped_rider_sdf: str = PACKAGE_PREFIX + "rider_lumped.sdf"
     # Lumped rider's centre of mass in the deck frame D [m] (see sdf/rider_lumped.sdf).
     lumped_rider_com_in_deck_m: list[float] = dataclasses.field(
         default_factory=lambda: [-0.08, 0.0, 1.00]
     )
 
+    # Anatomical rider (scooter_drake/rider.py, scooter_drake/rider.py).
+    rider_sdf: str = PACKAGE_PREFIX + "rider.sdf"
+    rider_params: str = PACKAGE_PREFIX + "rider_params.yaml"  # Table 5 posture, Table 6 gains
+    rider_contact: str = "point"  # foot-deck contact: "point" (sole spheres) or "hydroelastic"
+    rider_foot_friction: float = 0.9  # Coulomb coefficient, shoe on deck grip tape
+    rider_pd: str = "implicit"  # PD term D: "implicit" (SAP PD actuators) or "explicit"
+    # Extra stiffness added to the PD gains (kd += 0.1 s x it) [N m/rad]; 0, 0 = the paper's
+    # gains, which cannot hold the rider through acceleration and braking (scooter_drake/rider.py).
+    rider_extra_stiffness_Nm_per_rad: float = 300.0  # ankle, knee and hip flexion
+    rider_arm_extra_stiffness_Nm_per_rad: float = 200.0  # every shoulder, elbow and wrist DoF
+
     def __post_init__(self):
-        if self.rider not in ("lumped",):
-            raise ValueError(f"model rider = {self.rider!r}: expected 'lumped'")
+        if self.rider not in ("lumped", "anatomical"):
+            raise ValueError(f"model rider = {self.rider!r}: expected 'lumped' or 'anatomical'")
+        if self.rider_contact not in ("point", "hydroelastic"):
+            raise ValueError(
+                f"model rider_contact = {self.rider_contact!r}: expected 'point' or 'hydroelastic'"
+            )
+        if self.rider_pd not in ("implicit", "explicit"):
+            raise ValueError(f"model rider_pd = {self.rider_pd!r}: expected 'implicit' or 'explicit'")
 
 
 @dataclasses.dataclass

@@ -26,7 +26,11 @@ from collections.abc import Callable
 import numpy as np
 from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import Parser
-from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
+from pydrake.multibody.plant import (
+    AddMultibodyPlantSceneGraph,
+    DiscreteContactApproximation,
+    MultibodyPlant,
+)
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput, MatrixGain, Multiplexer
 from pydrake.systems.sensors import Accelerometer
@@ -37,6 +41,7 @@ from scooter_drake.config import (
     model_directory,
     resolve_model_path,
 )
+from scooter_drake.rider import add_anatomical_rider, add_rider_systems
 from scooter_drake.systems.driver import MakeDriverProfile
 from scooter_drake.systems.powertrain import MakePowertrain
 from scooter_drake.systems.tyre import (
@@ -96,17 +101,19 @@ def MakeScooterDiagram(
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=config.numerics.time_step_s)
     plant.set_name("plant")
     plant.mutable_gravity_field().set_gravity_vector([0.0, 0.0, -config.gravity_mps2])
-    _add_models(plant, config)
+    systems: dict = {}
+    _add_models(plant, config, systems)
     plant.Finalize()
     indices = _state_indices(plant)
     tyre = MagicFormulaLongitudinal.from_tir(resolve_model_path(config.model.tyre_file))
-    systems: dict = {}
     _add_commands_and_powertrain(builder, plant, config, indices, systems)
     _add_tyres(builder, plant, config, indices, tyre, systems)
     _add_sensors(builder, plant, config, systems)
     for hook in extra_systems:
         hook(builder, plant, systems)
     loggers = _add_loggers(builder, plant, config, systems)
+    if config.model.rider == "anatomical":
+        loggers.update(add_rider_systems(builder, plant, config, systems))
     if meshcat is not None:
         from pydrake.visualization import AddDefaultVisualization
 
@@ -117,7 +124,7 @@ def MakeScooterDiagram(
     return ScooterDiagram(diagram, plant, indices, loggers, tyre, config, systems)
 
 
-def _add_models(plant: MultibodyPlant, config: SimulationConfig) -> None:
+def _add_models(plant: MultibodyPlant, config: SimulationConfig, systems: dict) -> None:
     parser = Parser(plant)
     parser.package_map().Add(PACKAGE_NAME, str(model_directory()))
     (scooter,) = parser.AddModels(str(resolve_model_path(config.model.scooter_sdf)))
@@ -127,6 +134,10 @@ def _add_models(plant: MultibodyPlant, config: SimulationConfig) -> None:
         rider_body = plant.GetBodyByName("rider_body", rider)
         X_DR = RigidTransform(np.asarray(config.model.lumped_rider_com_in_deck_m, dtype=float))
         plant.WeldFrames(deck.body_frame(), rider_body.body_frame(), X_DR)
+    elif config.model.rider == "anatomical":
+        # Hand loops are constraints: they need the SAP solver.
+        plant.set_discrete_contact_approximation(DiscreteContactApproximation.kSap)
+        systems["rider"] = add_anatomical_rider(plant, parser, config, scooter)
 
 
 def _state_indices(plant: MultibodyPlant) -> StateIndices:

@@ -19,6 +19,10 @@ ax_deck_mps2           m/s^2   deck accelerometer along the deck x axis: specifi
 fx_front_N, fx_rear_N  N       tyre longitudinal force (+ forward on the scooter)
 fz_front_N, fz_rear_N  N       tyre vertical load
 slip_front, slip_rear  1       longitudinal slip ratio, Eq. 10 (-1: locked)
+gyro_<seg>_<x|y|z>     rad/s   anatomical rider only: virtual gyroscope of segment <seg> in
+  _radps                       trunk, upper_arm, forearm, thigh, shank (right side), sensor
+                               axes of scooter_drake/systems/imu.py (trunk y, limbs z:
+                               medio-lateral)
 =====================  ======  ==========================================================
 """
 
@@ -59,6 +63,10 @@ def set_initial_state(built: ScooterDiagram, context) -> None:
     )
     z0 = built.tyre.UNLOADED_RADIUS + hub_below_deck - static_deflection
     plant.GetJointByName("deck_z").set_translation(plant_context, z0)
+    if built.config.model.rider == "anatomical":
+        from scooter_drake.rider import set_rider_initial_state
+
+        set_rider_initial_state(built, context)
 
 
 def _check_state(built: ScooterDiagram, context) -> None:
@@ -132,6 +140,11 @@ def to_dataframe(built: ScooterDiagram, context) -> pd.DataFrame:
         columns[f"fx_{wheel}_N"] = tyres[fields * number + 0]
         columns[f"fz_{wheel}_N"] = tyres[fields * number + 1]
         columns[f"slip_{wheel}"] = tyres[fields * number + 2]
+    for name in built.loggers:
+        if name.startswith("gyro_"):
+            gyro = log(name).data()
+            for axis, row in zip("xyz", gyro, strict=True):
+                columns[f"{name}_{axis}_radps"] = row
     lengths = {name: len(values) for name, values in columns.items()}
     n = min(lengths.values())
     frame = pd.DataFrame(
