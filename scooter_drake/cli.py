@@ -67,6 +67,15 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--out", type=_output_path, default=Path("run.csv"), help="CSV or Parquet")
     sim.add_argument("--figure", type=Path, help="figure path (default: --out with .png)")
     sim.add_argument("--time-step", type=_positive_float, help="plant time step [s]")
+    sim.add_argument(
+        "--rider",
+        choices=("lumped", "anatomical"),
+        help="rider model: lumped rigid body (default) or the paper's 14-body anatomical rider",
+    )
+    sim.add_argument(
+        "--meshcat", action="store_true", help="show the maneuver live in Meshcat (browser)"
+    )
+    sim.add_argument("--replay", type=Path, help="write a self-contained HTML replay here")
     check = sub.add_parser("check", help="validate a measured run or data set")
     check.add_argument("path", type=Path, help="run file (CSV/Parquet with YAML sidecar) or folder")
     rig = sub.add_parser("rig", help="write a virtual measured campaign")
@@ -114,8 +123,16 @@ def _simulate(args) -> int:
         config.maneuver.braking_level = args.braking
     if args.time_step is not None:
         config.numerics.time_step_s = args.time_step
+    if args.rider is not None:
+        config.model.rider = args.rider
+    meshcat = None
+    if args.meshcat or args.replay:
+        from pydrake.geometry import StartMeshcat
+
+        meshcat = StartMeshcat()
+        print(f"Meshcat: {meshcat.web_url()}", flush=True)
     try:
-        frame = simulate(config)
+        frame = simulate(config, meshcat=meshcat, realtime_rate=1.0 if args.meshcat else 0.0)
     except (SimulationDivergedError, ValueError) as err:
         print(f"scooter-drake simulate: {err}", file=sys.stderr)
         return EXIT_FAILED
@@ -124,12 +141,20 @@ def _simulate(args) -> int:
     level = config.maneuver.braking_level
     fig = plot_maneuver(frame, title=f"braking maneuver, S_b = {level:g}")
     save_figure(fig, figure_path)
+    if args.replay:
+        from scooter_drake.io import atomic_write
+
+        with atomic_write(args.replay) as handle:
+            handle.write(meshcat.StaticHtml())
+        print(f"wrote replay {args.replay}")
     t_b = config.maneuver.t_brake_s
     speed_at_brake = float(frame.loc[frame["time_s"] <= t_b, "speed_mps"].iloc[-1])
     print(
         f"wrote {args.out} ({len(frame)} samples) and {figure_path}; "
         f"speed at t_b = {t_b:g} s: {speed_at_brake * 3.6:.2f} km/h"
     )
+    if args.meshcat and sys.stdin.isatty():
+        input(f"replay at {meshcat.web_url()}; press Enter to quit ")
     return 0
 
 

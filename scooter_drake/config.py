@@ -65,8 +65,10 @@ class ModelConfig:
     rider_pd: str = "implicit"  # PD term D: "implicit" (SAP PD actuators) or "explicit"
     # Extra stiffness added to the PD gains (kd += 0.1 s x it) [N m/rad]; 0, 0 = the paper's
     # gains, which cannot hold the rider through acceleration and braking (scooter_drake/rider.py).
-    rider_extra_stiffness_Nm_per_rad: float = 300.0  # ankle, knee and hip flexion
-    rider_arm_extra_stiffness_Nm_per_rad: float = 200.0  # every shoulder, elbow and wrist DoF
+    rider_extra_stiffness_Nm_per_rad: float = 200.0  # ankle, knee and hip flexion
+    rider_arm_extra_stiffness_Nm_per_rad: float = 250.0  # every shoulder, elbow and wrist DoF
+    # Damping added with the extra stiffness, as a time scale: d_extra = k_extra * this [s].
+    rider_extra_damping_s: float = 0.015
 
     def __post_init__(self):
         if self.rider not in ("lumped", "anatomical"):
@@ -76,7 +78,9 @@ class ModelConfig:
                 f"model rider_contact = {self.rider_contact!r}: expected 'point' or 'hydroelastic'"
             )
         if self.rider_pd not in ("implicit", "explicit"):
-            raise ValueError(f"model rider_pd = {self.rider_pd!r}: expected 'implicit' or 'explicit'")
+            raise ValueError(
+                f"model rider_pd = {self.rider_pd!r}: expected 'implicit' or 'explicit'"
+            )
 
 
 @dataclasses.dataclass
@@ -86,12 +90,20 @@ class NumericsConfig:
     time_step_s: float = 0.002  # plant (and tyre) time step
     log_period_s: float = 0.005  # sensor rate of the output DataFrame (200 Hz, as the paper)
     divergence_check_s: float = 0.25  # state checked for finite, bounded values this often
+    # Drake's discrete contact solver with the anatomical rider (hand loops need one of these):
+    # "sap", "similar" or "lagged" (DiscreteContactApproximation).
+    contact_approximation: str = "sap"
 
     def __post_init__(self):
         for name in ("time_step_s", "log_period_s", "divergence_check_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"numerics {name} = {value!r} s: must be > 0")
+        if self.contact_approximation not in ("sap", "similar", "lagged"):
+            raise ValueError(
+                f"numerics contact_approximation = {self.contact_approximation!r}: expected "
+                "sap, similar or lagged"
+            )
         if self.time_step_s > 0.05:
             raise ValueError(f"numerics time_step_s = {self.time_step_s} s: must be <= 0.05 s")
 

@@ -53,6 +53,7 @@ from scooter_drake.systems.tyre import (
 )
 
 WHEELS = ("front", "rear")
+_APPROXIMATIONS = {"sap": "kSap", "similar": "kSimilar", "lagged": "kLagged"}
 
 
 @dataclasses.dataclass
@@ -115,16 +116,34 @@ def MakeScooterDiagram(
     if config.model.rider == "anatomical":
         loggers.update(add_rider_systems(builder, plant, config, systems))
     if meshcat is not None:
-        from pydrake.visualization import AddDefaultVisualization
-
-        AddDefaultVisualization(builder=builder, meshcat=meshcat)
+        _add_visualizer(builder, scene_graph, meshcat, systems)
     diagram = builder.Build()
     diagram.set_name("scooter_drake")
-    del scene_graph
     return ScooterDiagram(diagram, plant, indices, loggers, tyre, config, systems)
 
 
+def _add_visualizer(builder, scene_graph, meshcat, systems) -> None:
+    """Meshcat illustration at 30 Hz (the visualizer records when asked, for HTML replays)."""
+    from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams, Role
+
+    params = MeshcatVisualizerParams(publish_period=1.0 / 30.0, role=Role.kIllustration)
+    systems["meshcat_visualizer"] = MeshcatVisualizer.AddToBuilder(
+        builder, scene_graph, meshcat, params
+    )
+
+
+def _add_road(plant: MultibodyPlant) -> None:
+    """A visual-only road surface (the tyres meet the road analytically at z = 0)."""
+    from pydrake.geometry import Box
+
+    X_WR = RigidTransform([90.0, 0.0, -0.005])
+    plant.RegisterVisualGeometry(
+        plant.world_body(), X_WR, Box(200.0, 1.5, 0.01), "road", [0.55, 0.55, 0.55, 1.0]
+    )
+
+
 def _add_models(plant: MultibodyPlant, config: SimulationConfig, systems: dict) -> None:
+    _add_road(plant)
     parser = Parser(plant)
     parser.package_map().Add(PACKAGE_NAME, str(model_directory()))
     (scooter,) = parser.AddModels(str(resolve_model_path(config.model.scooter_sdf)))
@@ -136,7 +155,11 @@ def _add_models(plant: MultibodyPlant, config: SimulationConfig, systems: dict) 
         plant.WeldFrames(deck.body_frame(), rider_body.body_frame(), X_DR)
     elif config.model.rider == "anatomical":
         # Hand loops are constraints: they need the SAP solver.
-        plant.set_discrete_contact_approximation(DiscreteContactApproximation.kSap)
+        plant.set_discrete_contact_approximation(
+            getattr(
+                DiscreteContactApproximation, _APPROXIMATIONS[config.numerics.contact_approximation]
+            )
+        )
         systems["rider"] = add_anatomical_rider(plant, parser, config, scooter)
 
 

@@ -33,7 +33,12 @@ import pathlib
 import xml.etree.ElementTree as ET
 
 import numpy as np
-from pydrake.geometry import AddContactMaterial, AddRigidHydroelasticProperties, Box, ProximityProperties
+from pydrake.geometry import (
+    AddContactMaterial,
+    AddRigidHydroelasticProperties,
+    Box,
+    ProximityProperties,
+)
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import CoulombFriction, MultibodyPlant
 from pydrake.multibody.tree import JointActuatorIndex, PdControllerGains
@@ -262,7 +267,8 @@ def add_anatomical_rider(plant: MultibodyPlant, parser, config, scooter) -> Ride
     gains = {}
     for name in q0:
         g = params.gains[name]
-        gains[name] = (g.kp + extra.get(name, 0.0), g.kd + extra_damping(extra.get(name, 0.0)))
+        k_extra = extra.get(name, 0.0)
+        gains[name] = (g.kp + k_extra, g.kd + k_extra * config.model.rider_extra_damping_s)
     pd_mode = config.model.rider_pd
     if pd_mode == "implicit":
         # (GetJointActuatorIndices(instance) is empty before Finalize: scan all actuators)
@@ -294,16 +300,13 @@ def extra_stiffness(config, q0) -> dict:
     arms = config.model.rider_arm_extra_stiffness_Nm_per_rad
     out = {}
     for name in q0:
-        if legs > 0 and any(name.endswith(s) for s in ("ankle_flexion", "knee_flexion", "hip_flexion")):
+        if legs > 0 and any(
+            name.endswith(s) for s in ("ankle_flexion", "knee_flexion", "hip_flexion")
+        ):
             out[name] = legs
         if arms > 0 and any(s in name for s in ("shoulder", "elbow", "wrist")):
             out[name] = arms
     return out
-
-
-def extra_damping(k: float) -> float:
-    """Damping added with an extra stiffness: 10 % of it, in N m s/rad (a 0.1 s time scale)."""
-    return 0.1 * k
 
 
 # ---------------------------------------------------------------------------------------------
@@ -336,9 +339,7 @@ def add_rider_systems(builder, plant, config, systems) -> dict:
         desired = np.concatenate([controller.q0_actuators, np.zeros(len(controller.q0_actuators))])
         source = builder.AddSystem(ConstantVectorSource(desired))
         source.set_name("rider_desired_state")
-        builder.Connect(
-            source.get_output_port(), plant.get_desired_state_input_port(info.instance)
-        )
+        builder.Connect(source.get_output_port(), plant.get_desired_state_input_port(info.instance))
     systems["rider_joint_control"] = controller
     gyros = add_rider_gyroscopes(builder, plant, info.instance)
     systems["rider_gyroscopes"] = gyros
@@ -385,9 +386,11 @@ def grip_offsets(plant, plant_context, info: RiderInfo) -> dict:
     """Distance [m] between each hand's grip point (Table 4) and the bar's grip frame."""
     out = {}
     for side in SIDES:
-        p_hand = plant.GetFrameByName(f"{side}_grip", info.instance).CalcPoseInWorld(
-            plant_context
-        ).translation()
+        p_hand = (
+            plant.GetFrameByName(f"{side}_grip", info.instance)
+            .CalcPoseInWorld(plant_context)
+            .translation()
+        )
         p_bar = plant.GetFrameByName(f"grip_{side}").CalcPoseInWorld(plant_context).translation()
         out[side] = float(np.linalg.norm(p_hand - p_bar))
     return out

@@ -28,6 +28,7 @@ gyro_<seg>_<x|y|z>     rad/s   anatomical rider only: virtual gyroscope of segme
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -95,9 +96,17 @@ def _check_state(built: ScooterDiagram, context) -> None:
             )
 
 
-def run(built: ScooterDiagram, context, end_time_s: float) -> None:
-    """Advance ``context`` to ``end_time_s`` in chunks, checking for divergence after each."""
+def run(built: ScooterDiagram, context, end_time_s: float, *, realtime_rate: float = 0.0) -> None:
+    """Advance ``context`` to ``end_time_s`` in chunks, checking for divergence after each.
+
+    With a Meshcat visualizer in the diagram the run is recorded, so that it can be replayed in
+    the browser or saved as HTML (``meshcat.StaticHtml()``).
+    """
     simulator = Simulator(built.diagram, context)
+    simulator.set_target_realtime_rate(realtime_rate)
+    visualizer = built.systems.get("meshcat_visualizer")
+    if visualizer is not None:
+        visualizer.StartRecording(set_transforms_while_recording=True)
     simulator.Initialize()
     chunk = built.config.numerics.divergence_check_s
     while context.get_time() < end_time_s - 1e-12:
@@ -111,6 +120,9 @@ def run(built: ScooterDiagram, context, end_time_s: float) -> None:
                 f"simulation failed near t = {context.get_time():.3f} s: {err}"
             ) from err
         _check_state(built, context)
+    if visualizer is not None:
+        visualizer.StopRecording()
+        visualizer.PublishRecording()
 
 
 def to_dataframe(built: ScooterDiagram, context) -> pd.DataFrame:
@@ -156,7 +168,11 @@ def to_dataframe(built: ScooterDiagram, context) -> pd.DataFrame:
 
 
 def simulate(
-    config: SimulationConfig | None = None, *, meshcat=None, extra_systems=()
+    config: SimulationConfig | None = None,
+    *,
+    meshcat=None,
+    extra_systems=(),
+    realtime_rate: float = 0.0,
 ) -> pd.DataFrame:
     """Simulate the maneuver of ``config`` (default: heavy braking) and return the DataFrame.
 
@@ -167,7 +183,7 @@ def simulate(
     built = MakeScooterDiagram(config, meshcat=meshcat, extra_systems=tuple(extra_systems))
     context = built.diagram.CreateDefaultContext()
     set_initial_state(built, context)
-    run(built, context, config.maneuver.duration_s)
+    run(built, context, config.maneuver.duration_s, realtime_rate=realtime_rate)
     frame = to_dataframe(built, context)
     if not math.isclose(
         frame["time_s"].iloc[-1],
@@ -178,3 +194,81 @@ def simulate(
             f"log ends at {frame['time_s'].iloc[-1]} s, expected {config.maneuver.duration_s} s"
         )
     return frame
+
+
+@dataclasses.dataclass
+class SavedState:
+    """A picklable snapshot of a simulation: time and every discrete state group of the diagram.
+
+    Drake diagrams do not pickle; this does, so worker processes can restart from it.
+    """
+
+    time_s: float
+    discrete_state: list  # one numpy array per discrete state group of the diagram context
+    config_key: str  # pre-braking part of the config it was made with (see cruise_key)
+
+
+def cruise_key(config: SimulationConfig) -> str:
+    """The config with the braking-only fields neutralised: equal keys give equal cruise states."""
+    from scooter_drake.config import dump_config
+
+    neutral = dataclasses.replace(
+        config, maneuver=dataclasses.replace(config.maneuver, braking_level=0.0, braking_s=1.0)
+    )
+    return dump_config(neutral)
+
+
+def save_state(built: ScooterDiagram, context, config: SimulationConfig) -> SavedState:
+    """Snapshot ``context`` of ``built``."""
+    groups = [
+        np.array(context.get_discrete_state(i).value(), copy=True)
+        for i in range(context.num_discrete_state_groups())
+    ]
+    return SavedState(context.get_time(), groups, cruise_key(config))
+
+
+def simulate_to(config: SimulationConfig, time_s: float, *, extra_systems=()) -> SavedState:
+    """Simulate from rest to ``time_s`` and return the state there (no DataFrame)."""
+    built = MakeScooterDiagram(config, extra_systems=tuple(extra_systems))
+    context = built.diagram.CreateDefaultContext()
+    set_initial_state(built, context)
+    run(built, context, time_s)
+    return save_state(built, context, config)
+
+
+def cruise_state(config: SimulationConfig, *, lead_s: float = 0.5, extra_systems=()) -> SavedState:
+    """The settled cruise ``lead_s`` before braking onset, for restarting braking runs from."""
+    return simulate_to(config, config.maneuver.t_brake_s - lead_s, extra_systems=extra_systems)
+
+
+def simulate_from(
+    config: SimulationConfig,
+    saved: SavedState,
+    *,
+    end_time_s: float | None = None,
+    extra_systems=(),
+    meshcat=None,
+    strict: bool = True,
+) -> pd.DataFrame:
+    """Continue from ``saved`` to ``end_time_s`` (default: end of the maneuver).
+
+    ``config`` may differ from the one the state was made with only in what acts after the
+    snapshot (braking level, braking duration); otherwise the restart would silently mix two
+    models, so a different cruise key raises ValueError (``strict=False`` skips the check, e.g.
+    to continue one cruise state at several time steps). The DataFrame starts at the snapshot.
+    """
+    if strict and cruise_key(config) != saved.config_key:
+        raise ValueError(
+            "saved state was made with a different pre-braking configuration: recompute it "
+            "with cruise_state(config)"
+        )
+    built = MakeScooterDiagram(config, meshcat=meshcat, extra_systems=tuple(extra_systems))
+    context = built.diagram.CreateDefaultContext()
+    if len(saved.discrete_state) != context.num_discrete_state_groups():
+        raise ValueError("saved state does not match this diagram's discrete state groups")
+    context.SetTime(saved.time_s)
+    for i, values in enumerate(saved.discrete_state):
+        context.get_mutable_discrete_state(i).SetFromVector(values)
+    end = config.maneuver.duration_s if end_time_s is None else end_time_s
+    run(built, context, end)
+    return to_dataframe(built, context)

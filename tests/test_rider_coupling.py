@@ -96,7 +96,9 @@ def heavy(built):
     def soles():
         X_DW = plant.GetBodyByName("deck").EvalPoseInWorld(pc).inverse()
         return [
-            X_DW.multiply(plant.GetFrameByName(f"{s}_sole", info.instance).CalcPoseInWorld(pc).translation())
+            X_DW.multiply(
+                plant.GetFrameByName(f"{s}_sole", info.instance).CalcPoseInWorld(pc).translation()
+            )
             for s in ("right", "left")
         ]
 
@@ -145,10 +147,8 @@ def test_trunk_backward_first_then_forward(heavy):
     assert w_max > 0.05 and abs(w_min) < 0.5 * w_max if t_min < t_max else w_max > 0.05
 
 
-@pytest.mark.xfail(reason="forward trunk swing after the backward peak is ~-0.004 rad/s with the "
-                   "default extra damping (paper -0.2): overdamped, see scooter_drake/rider.py",
-                   strict=False)
 def test_trunk_forward_swing_after_backward_peak(heavy):
+    """The paper's trunk swings back (+0.33 rad/s), then forward (-0.2 rad/s) to balance."""
     f = heavy["frame"]
     t = f.time_s.to_numpy()
     t_b = f.attrs["t_brake_s"]

@@ -245,3 +245,31 @@ def test_cli_bad_arguments_get_one_clear_line(tmp_path, args, word):
     assert "Traceback" not in result.stderr
     lines = [line for line in result.stderr.splitlines() if line.strip()]
     assert len(lines) == 1 and word in lines[0]
+
+
+def test_restart_from_saved_cruise_matches_the_full_run():
+    """Restarting from a pickled cruise state reproduces the uninterrupted run."""
+    import pickle
+
+    from scooter_drake.simulate import cruise_state, simulate_from
+
+    config = _short_config()
+    full = simulate(config)
+    saved = pickle.loads(pickle.dumps(cruise_state(config)))
+    assert saved.time_s == pytest.approx(config.maneuver.t_brake_s - 0.5)
+    restarted = simulate_from(config, saved)
+    overlap = full[full.time_s >= restarted.time_s.iloc[0] - 1e-9].reset_index(drop=True)
+    n = min(len(overlap), len(restarted))
+    for column in ("speed_mps", "omega_rear_radps", "fz_front_N"):
+        np.testing.assert_allclose(restarted[column][:n], overlap[column][:n], atol=1e-9)
+    # The braking level acts after the snapshot: the same cruise serves another level...
+    medium = dataclasses.replace(
+        config, maneuver=dataclasses.replace(config.maneuver, braking_level=0.5)
+    )
+    assert simulate_from(medium, saved).brake.max() == 0.5
+    # ...but a change that acts before it does not.
+    other = dataclasses.replace(
+        config, powertrain=dataclasses.replace(config.powertrain, motor_peak_torque_Nm=12.0)
+    )
+    with pytest.raises(ValueError, match="recompute"):
+        simulate_from(other, saved)
