@@ -83,7 +83,9 @@ def build_parser() -> argparse.ArgumentParser:
     rig.add_argument("--seed", type=int, default=None, help="random seed (default fixed)")
     rig.add_argument("--repetitions", type=int, default=None, help="runs per level (default 3)")
     rig.add_argument("--workers", type=int, default=2, help="parallel processes (default 2)")
-    rig.add_argument("--config", type=Path, help="truth simulation config YAML")
+    rig.add_argument(
+        "--config", type=Path, help="truth simulation config YAML (default: anatomical rider)"
+    )
     rig.add_argument("--overwrite", action="store_true", help="replace an existing data set")
     return parser
 
@@ -93,8 +95,9 @@ def _rig(args) -> int:
     from scooter_drake.runs.rig import RigConfig, timed_rig
 
     try:
-        truth = load_config(args.config)
-        options = {"truth": truth}
+        options = {}
+        if args.config is not None:
+            options["truth"] = load_config(args.config)
         if args.seed is not None:
             options["seed"] = args.seed
         if args.repetitions is not None:

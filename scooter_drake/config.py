@@ -52,9 +52,10 @@ class ModelConfig:
     tyre_file: str = PACKAGE_PREFIX + "scooter_tyre.tir"
     rider: str = "lumped"  # "lumped": one rigid body welded to the deck; "anatomical": 37 DoF
     lumped_rider_sdf: str = PACKAGE_PREFIX + "rider_lumped.sdf"
-    # Lumped rider's centre of mass in the deck frame D [m] (see sdf/rider_lumped.sdf).
+    # Lumped rider's centre of mass in the deck frame D [m]: where the anatomical rider's
+    # whole-body CoM is in the Table 5 posture (scooter_drake.rider.rider_com_in_deck()).
     lumped_rider_com_in_deck_m: list[float] = dataclasses.field(
-        default_factory=lambda: [-0.08, 0.0, 1.00]
+        default_factory=lambda: [-0.065, 0.0, 1.003]
     )
 
     # Anatomical rider (scooter_drake/rider.py, scooter_drake/rider.py).

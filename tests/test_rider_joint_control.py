@@ -42,7 +42,10 @@ def _hand_ankle_torque(plant, ctx, side, ctrl):
     a = X_WJ.rotation().multiply(joint.revolute_axis())
     mass = plant.CalcTotalMass(ctx)
     com = plant.CalcCenterOfMassPositionInWorld(ctx)
-    soles = {s: plant.GetFrameByName(f"{s}_sole").CalcPoseInWorld(ctx).translation() for s in ("right", "left")}
+    soles = {
+        s: plant.GetFrameByName(f"{s}_sole").CalcPoseInWorld(ctx).translation()
+        for s in ("right", "left")
+    }
     shift = com - 0.5 * (soles["right"] + soles["left"])
     shift[2] = 0
     c = soles[side] + shift
@@ -58,7 +61,9 @@ def test_static_ankle_matches_hand_calculation(setup):
     ctx = _context(plant, q0)
     S = dict(zip(ctrl.joint_names, ctrl.static_torques(ctx), strict=True))
     for side in ("right", "left"):
-        assert S[f"{side}_ankle_flexion"] == pytest.approx(_hand_ankle_torque(plant, ctx, side, ctrl), abs=1e-9)
+        assert S[f"{side}_ankle_flexion"] == pytest.approx(
+            _hand_ankle_torque(plant, ctx, side, ctrl), abs=1e-9
+        )
     # Table 5 posture: CoM 1.4 cm ahead of the ankles -> plantarflexing torque (calf), ~ -4.3 N m
     assert -6.0 < S["right_ankle_flexion"] < -3.0
     assert S["right_ankle_flexion"] == pytest.approx(S["left_ankle_flexion"], abs=1e-9)
@@ -74,7 +79,9 @@ def test_static_depends_on_configuration_with_the_right_sign(setup):
     S = dict(zip(ctrl.joint_names, ctrl.static_torques(ctx), strict=True))
     # More forward lean -> more plantarflexing torque, by ~ (m - m_feet) g l sin(5 deg) / 2
     assert S["right_ankle_flexion"] < base["right_ankle_flexion"] - 20.0
-    assert S["right_ankle_flexion"] == pytest.approx(_hand_ankle_torque(plant, ctx, "right", ctrl), abs=1e-9)
+    assert S["right_ankle_flexion"] == pytest.approx(
+        _hand_ankle_torque(plant, ctx, "right", ctrl), abs=1e-9
+    )
     # Arms: shoulder flexed forward 31.8 deg -> flexing torque holds them against gravity.
     sh = base["right_shoulder_flexion"]
     assert sh > 0
@@ -105,14 +112,22 @@ def test_static_balances_the_free_body(setup):
 
     mass = plant.CalcTotalMass(ctx)
     com = plant.CalcCenterOfMassPositionInWorld(ctx)
-    soles = [plant.GetFrameByName(f"{s}_sole").CalcPoseInWorld(ctx).translation() for s in ("right", "left")]
+    soles = [
+        plant.GetFrameByName(f"{s}_sole").CalcPoseInWorld(ctx).translation()
+        for s in ("right", "left")
+    ]
     shift = com - 0.5 * (soles[0] + soles[1])
     shift[2] = 0
     for s, p_sole in zip(("right", "left"), soles, strict=True):
         foot = plant.GetBodyByName(f"{s}_foot")
         p = foot.EvalPoseInWorld(ctx).inverse().multiply(p_sole + shift)
         J = plant.CalcJacobianTranslationalVelocity(
-            ctx, JacobianWrtVariable.kV, foot.body_frame(), p, plant.world_frame(), plant.world_frame()
+            ctx,
+            JacobianWrtVariable.kV,
+            foot.body_frame(),
+            p,
+            plant.world_frame(),
+            plant.world_frame(),
         )
         tau += J.T @ np.array([0, 0, 0.5 * mass * G])
     assert np.max(np.abs(tau)) < 1e-9
@@ -149,4 +164,6 @@ def test_system_output_is_S_plus_D(setup):
     only_s = RiderJointController(plant, rider, q0, gains, include_pd=False, gravity_mps2=G)
     c2 = only_s.CreateDefaultContext()
     only_s.get_input_port().FixValue(c2, np.concatenate([q, v]))
-    np.testing.assert_allclose(only_s.get_output_port().Eval(c2), ctrl.static_torques(ctx), atol=1e-12)
+    np.testing.assert_allclose(
+        only_s.get_output_port().Eval(c2), ctrl.static_torques(ctx), atol=1e-12
+    )

@@ -107,3 +107,24 @@ def test_check_command_summarises_and_rejects(campaign, tmp_path):
     bad = subprocess.run([*command, str(broken)], capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2
     assert "heavy_1.csv" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_anatomical_truth_gives_body_signals_with_configured_gyro_noise(tmp_path):
+    """Default truth: the anatomical rider; its gyros are measured with the Opal-class model."""
+    config = _short_rig(levels=("heavy",))
+    config.truth.model.rider = "anatomical"
+    (path,) = run_rig(config, tmp_path, progress=False)
+    run = read_dataset(tmp_path)[0]
+    assert {"gyro_trunk_y_radps", "gyro_thigh_z_radps", "gyro_shank_z_radps"} <= set(run.data)
+    plan = plan_campaign(config)[0]
+    clean = simulate(truth_config(config, plan))
+    window = (run.data.time_s > 3.0) & (run.data.time_s < 5.9)  # rider settled, at rest
+    model = config.sensors.gyroscope
+    expected_sd = np.hypot(model.noise_sd, model.quantisation_step / np.sqrt(12.0))
+    for column in ("gyro_trunk_y_radps", "gyro_thigh_z_radps", "gyro_shank_z_radps"):
+        truth = np.interp(run.data.time_s[window], clean.time_s, clean[column])
+        error = run.data.loc[window, column].to_numpy() - truth
+        assert error.std() == pytest.approx(expected_sd, rel=0.10), column
+        injected = run.meta.extra["sensor_biases"][column]
+        assert error.mean() == pytest.approx(injected, abs=0.2 * model.noise_sd), column
+    assert abs(detect_braking_onset(run.data) - run.meta.t_brake_s) <= 0.010

@@ -31,6 +31,13 @@ from scooter_drake.systems.driver import braking_level_value
 NOT_MEASURED = ("throttle", "brake", "speed_mps")
 
 
+def anatomical_truth() -> SimulationConfig:
+    """The default truth model: the paper's maneuver with the anatomical rider (body signals)."""
+    config = SimulationConfig()
+    config.model.rider = "anatomical"
+    return config
+
+
 @dataclasses.dataclass
 class RigConfig:
     """A campaign: which runs, the truth model, the sensors and the run-to-run variation."""
@@ -39,7 +46,7 @@ class RigConfig:
     levels: tuple[str, ...] = ("heavy", "medium", "light")
     repetitions: int = 3
     rider_mass_kg: float = 76.0
-    truth: SimulationConfig = dataclasses.field(default_factory=SimulationConfig)
+    truth: SimulationConfig = dataclasses.field(default_factory=anatomical_truth)
     sensors: SensorConfig = dataclasses.field(default_factory=SensorConfig)
     variation: RunVariation = dataclasses.field(default_factory=RunVariation)
     file_format: str = "csv"  # csv or parquet
