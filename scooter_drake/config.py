@@ -44,6 +44,28 @@ def resolve_model_path(name: str) -> Path:
     return path
 
 
+# The rider DoFs whose PD gains the paper tunes (Table 6), applied to both sides.
+TUNED_RIDER_DOFS = (
+    "ankle_flexion",
+    "knee_flexion",
+    "hip_flexion",
+    "shoulder_flexion",
+    "shoulder_abduction",
+    "shoulder_rotation",
+)
+
+
+def default_rider_gains() -> dict[str, list[float]]:
+    """Table 6 gains [kp N m/rad, kd N m s/rad] of the tuned DoFs, read from sdf/rider_params.yaml."""
+    from scooter_drake.models.rider_geometry import load_rider_params
+
+    params = load_rider_params(model_directory() / "rider_params.yaml")
+    return {
+        dof: [params.gains[f"right_{dof}"].kp, params.gains[f"right_{dof}"].kd]
+        for dof in TUNED_RIDER_DOFS
+    }
+
+
 @dataclasses.dataclass
 class ModelConfig:
     """Which model files make up the scooter and rider."""
@@ -70,6 +92,10 @@ class ModelConfig:
     rider_arm_extra_stiffness_Nm_per_rad: float = 250.0  # every shoulder, elbow and wrist DoF
     # Damping added with the extra stiffness, as a time scale: d_extra = k_extra * this [s].
     rider_extra_damping_s: float = 0.015
+    # PD gains of the DoFs the paper tunes, both sides: {dof: [kp N m/rad, kd N m s/rad]};
+    # default Table 6. These are the tuning's decision variables (paths
+    # model.rider_gains.<dof>.0 for kp and .1 for kd); the extra stiffness above adds to them.
+    rider_gains: dict[str, list[float]] = dataclasses.field(default_factory=default_rider_gains)
 
     def __post_init__(self):
         if self.rider not in ("lumped", "anatomical"):
@@ -78,6 +104,15 @@ class ModelConfig:
             raise ValueError(
                 f"model rider_contact = {self.rider_contact!r}: expected 'point' or 'hydroelastic'"
             )
+        for dof, pair in self.rider_gains.items():
+            if dof not in TUNED_RIDER_DOFS:
+                raise ValueError(
+                    f"model rider_gains: unknown DoF {dof!r}; expected one of {TUNED_RIDER_DOFS}"
+                )
+            if len(pair) != 2 or not all(math.isfinite(v) and v >= 0 for v in pair):
+                raise ValueError(
+                    f"model rider_gains.{dof} = {pair!r}: expected [kp >= 0, kd >= 0]"
+                )
         if self.rider_pd not in ("implicit", "explicit"):
             raise ValueError(
                 f"model rider_pd = {self.rider_pd!r}: expected 'implicit' or 'explicit'"

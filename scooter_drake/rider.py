@@ -267,8 +267,12 @@ def add_anatomical_rider(plant: MultibodyPlant, parser, config, scooter) -> Ride
     gains = {}
     for name in q0:
         g = params.gains[name]
+        kp, kd = g.kp, g.kd
+        dof = name.removeprefix("right_").removeprefix("left_")
+        if dof in config.model.rider_gains:  # Table 6 DoFs: the config's (tunable) gains
+            kp, kd = config.model.rider_gains[dof]
         k_extra = extra.get(name, 0.0)
-        gains[name] = (g.kp + k_extra, g.kd + k_extra * config.model.rider_extra_damping_s)
+        gains[name] = (kp + k_extra, kd + k_extra * config.model.rider_extra_damping_s)
     pd_mode = config.model.rider_pd
     if pd_mode == "implicit":
         # (GetJointActuatorIndices(instance) is empty before Finalize: scan all actuators)

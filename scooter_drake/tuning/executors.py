@@ -1,0 +1,289 @@
+"""Executors for batches of objective evaluations: serial, process pool, dask.distributed.
+
+:func:`make_executor` returns a context manager with
+
+* ``map(fn, xs) -> list``: ``[fn(x) for x in xs]`` in order, possibly in parallel;
+* ``map_as_completed(fn, xs)``: iterator of ``(index, fn(xs[index]))`` as results arrive (used
+  to checkpoint each evaluation as soon as it is done);
+* ``workers``: the number of parallel workers; ``kind``: ``"serial"``, ``"process"`` or
+  ``"dask"``.
+
+Worker processes are started once per executor and reused for every batch, so an objective that
+caches expensive state per process (a built Drake diagram) pays for it once per worker.
+
+Process pools use the ``forkserver`` start method by default (``spawn`` is also supported;
+``fork`` is refused): Drake and ``fork`` do not mix well once Drake has started its own threads
+or built systems in the parent. ``forkserver`` forks workers from a small clean server process and
+can preload modules into it (``preload=("pydrake.all",)``). Measured here (2 workers, worker
+imports ``pydrake.all``): first batch 1.3 s with spawn, 1.3 s forkserver, 1.2 s forkserver with
+preload; shutdown 0.2 s spawn, 0.01 s forkserver; later batches cost about 0.2 ms per task.
+``fn`` and the items must be picklable; lambdas and local
+functions are not (dask also accepts them, through cloudpickle).
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import multiprocessing
+import os
+import socket
+import time
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+__all__ = [
+    "Executor",
+    "SerialExecutor",
+    "ProcessExecutor",
+    "DaskExecutor",
+    "TimedResult",
+    "make_executor",
+    "timed_call",
+    "worker_id",
+]
+
+
+def worker_id() -> str:
+    """``hostname:pid`` of the calling process."""
+    return f"{socket.gethostname()}:{os.getpid()}"
+
+
+@dataclass(frozen=True)
+class TimedResult:
+    """Result of :func:`timed_call`: the value, its wall time [s] and the worker that ran it."""
+
+    value: Any
+    wall_time_s: float
+    worker: str
+
+
+def timed_call(fn: Callable[[Any], Any], x: Any) -> TimedResult:
+    """``fn(x)`` with its wall time and worker id (module-level so that it pickles)."""
+    t0 = time.perf_counter()
+    value = fn(x)
+    return TimedResult(value=value, wall_time_s=time.perf_counter() - t0, worker=worker_id())
+
+
+class Executor:
+    """Base class: context manager with ``map`` and ``map_as_completed``."""
+
+    kind: str = "base"
+    workers: int = 1
+
+    def map_as_completed(
+        self, fn: Callable[[Any], Any], xs: Iterable[Any]
+    ) -> Iterator[tuple[int, Any]]:
+        raise NotImplementedError
+
+    def map(self, fn: Callable[[Any], Any], xs: Iterable[Any]) -> list[Any]:
+        """``[fn(x) for x in xs]``, in the order of ``xs``."""
+        xs = list(xs)
+        out: list[Any] = [None] * len(xs)
+        for i, value in self.map_as_completed(fn, xs):
+            out[i] = value
+        return out
+
+    def close(self) -> None:
+        """Release workers (idempotent)."""
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(workers={self.workers})"
+
+
+class SerialExecutor(Executor):
+    """In-process, one evaluation after another."""
+
+    kind = "serial"
+    workers = 1
+
+    def map_as_completed(self, fn, xs):
+        for i, x in enumerate(xs):
+            yield i, fn(x)
+
+
+class ProcessExecutor(Executor):
+    """``concurrent.futures.ProcessPoolExecutor`` with the ``forkserver`` or ``spawn`` method.
+
+    Parameters
+    ----------
+    workers : int
+        Number of worker processes.
+    start_method : {"forkserver", "spawn"}
+        Multiprocessing start method.
+    preload : sequence of str
+        Modules the forkserver imports before forking workers (``forkserver`` only).
+    initializer, initargs
+        Run once in each worker at start-up.
+    """
+
+    kind = "process"
+
+    def __init__(
+        self,
+        workers: int,
+        start_method: str = "forkserver",
+        preload: Sequence[str] = (),
+        initializer: Callable[..., Any] | None = None,
+        initargs: tuple = (),
+    ):
+        if workers < 1:
+            raise ValueError(f"workers must be >= 1, got {workers}")
+        if start_method not in ("forkserver", "spawn"):
+            raise ValueError(
+                f"start_method {start_method!r}: use 'forkserver' or 'spawn' (fork is unsafe "
+                "with Drake)"
+            )
+        self.workers = int(workers)
+        self.start_method = start_method
+        context = multiprocessing.get_context(start_method)
+        if preload and start_method == "forkserver":
+            context.set_forkserver_preload(list(preload))
+        self._pool: concurrent.futures.ProcessPoolExecutor | None = (
+            concurrent.futures.ProcessPoolExecutor(
+                max_workers=self.workers,
+                mp_context=context,
+                initializer=initializer,
+                initargs=initargs,
+            )
+        )
+
+    def map_as_completed(self, fn, xs):
+        if self._pool is None:
+            raise RuntimeError("executor is closed")
+        futures = {self._pool.submit(fn, x): i for i, x in enumerate(xs)}
+        try:
+            for future in concurrent.futures.as_completed(futures):
+                yield futures[future], future.result()
+        finally:
+            for future in futures:
+                future.cancel()
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+
+    def __repr__(self) -> str:
+        return f"ProcessExecutor(workers={self.workers}, start_method={self.start_method!r})"
+
+
+class DaskExecutor(Executor):
+    """``dask.distributed.Client`` on a scheduler address or on an owned ``LocalCluster``.
+
+    Parameters
+    ----------
+    scheduler : str or None
+        Address of a running scheduler (``tcp://host:8786``); ``None`` starts a
+        ``LocalCluster(n_workers=workers, threads_per_worker=1, processes=True)`` owned (and
+        closed) by this executor.
+    workers : int
+        Local cluster size (ignored with a scheduler address, where ``workers`` reports the
+        number of workers connected at start).
+    """
+
+    kind = "dask"
+
+    def __init__(self, scheduler: str | None = None, workers: int = 1, **cluster_kwargs: Any):
+        import logging
+
+        from distributed import Client, LocalCluster
+
+        self._cluster = None
+        if scheduler is None:
+            kwargs = dict(
+                n_workers=int(workers),
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=None,
+                silence_logs=logging.WARNING,
+            )
+            kwargs.update(cluster_kwargs)
+            self._cluster = LocalCluster(**kwargs)
+            self._client = Client(self._cluster)
+            self.workers = int(workers)
+        else:
+            self._client = Client(scheduler)
+            self.workers = max(1, len(self._client.scheduler_info().get("workers", {})))
+        self.address = self._client.scheduler.address
+
+    @property
+    def client(self):
+        return self._client
+
+    def map_as_completed(self, fn, xs):
+        from distributed import as_completed
+
+        if self._client is None:
+            raise RuntimeError("executor is closed")
+        xs = list(xs)
+        if not xs:
+            return
+        futures = self._client.map(fn, xs, pure=False)
+        index = {future.key: i for i, future in enumerate(futures)}
+        try:
+            for future, value in as_completed(futures, with_results=True):
+                yield index[future.key], value
+        finally:
+            for future in futures:
+                future.cancel()
+
+    def close(self) -> None:
+        if self._client is not None:
+            self._client.close()
+            self._client = None
+        if self._cluster is not None:
+            self._cluster.close()
+            self._cluster = None
+
+    def __repr__(self) -> str:
+        return f"DaskExecutor(workers={self.workers}, address={self.address!r})"
+
+
+def make_executor(
+    workers: int = 1,
+    scheduler: str | None = None,
+    local_cluster: bool = False,
+    *,
+    start_method: str = "forkserver",
+    preload: Sequence[str] = (),
+) -> Executor:
+    """Executor for batches of evaluations.
+
+    Parameters
+    ----------
+    workers : int
+        ``1``: in-process serial (unless ``scheduler`` or ``local_cluster``); ``> 1``: a process
+        pool of that size, or the size of the local dask cluster.
+    scheduler : str, optional
+        Address of a dask scheduler: evaluations run on its workers.
+    local_cluster : bool
+        Start a ``distributed.LocalCluster(n_workers=workers, threads_per_worker=1,
+        processes=True)`` and run on it.
+    start_method : {"forkserver", "spawn"}
+        Process pool start method.
+    preload : sequence of str
+        Modules preloaded by the forkserver.
+
+    Returns
+    -------
+    Executor
+        A context manager; closing it stops the workers it started.
+    """
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    if scheduler is not None and local_cluster:
+        raise ValueError("give either a scheduler address or local_cluster=True, not both")
+    if scheduler is not None:
+        return DaskExecutor(scheduler=scheduler)
+    if local_cluster:
+        return DaskExecutor(workers=workers)
+    if workers == 1:
+        return SerialExecutor()
+    return ProcessExecutor(workers, start_method=start_method, preload=preload)
