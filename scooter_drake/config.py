@@ -56,7 +56,7 @@ TUNED_RIDER_DOFS = (
 
 
 def default_rider_gains() -> dict[str, list[float]]:
-    """Table 6 gains [kp N m/rad, kd N m s/rad] of the tuned DoFs, read from sdf/rider_params.yaml."""
+    """Table 6 gains [kp N m/rad, kd N m s/rad] of the tuned DoFs (sdf/rider_params.yaml)."""
     from scooter_drake.models.rider_geometry import load_rider_params
 
     params = load_rider_params(model_directory() / "rider_params.yaml")
@@ -110,9 +110,7 @@ class ModelConfig:
                     f"model rider_gains: unknown DoF {dof!r}; expected one of {TUNED_RIDER_DOFS}"
                 )
             if len(pair) != 2 or not all(math.isfinite(v) and v >= 0 for v in pair):
-                raise ValueError(
-                    f"model rider_gains.{dof} = {pair!r}: expected [kp >= 0, kd >= 0]"
-                )
+                raise ValueError(f"model rider_gains.{dof} = {pair!r}: expected [kp >= 0, kd >= 0]")
         if self.rider_pd not in ("implicit", "explicit"):
             raise ValueError(
                 f"model rider_pd = {self.rider_pd!r}: expected 'implicit' or 'explicit'"
