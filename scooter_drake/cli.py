@@ -5,6 +5,8 @@ Sub-commands
 simulate   run a braking maneuver and write its DataFrame (CSV/Parquet) and a figure (PNG)
 check      validate a measured run or a data set folder and print a summary
 rig        virtual test rig: write a measured campaign (3 levels x 3 repetitions) from a truth model
+tune       tune the rider's joint gains to a measured data set (paper section 3.2)
+validate   compare a model with a measured data set: the paper's errors, Pearson R, RMS, figures
 """
 
 from __future__ import annotations
@@ -87,7 +89,76 @@ def build_parser() -> argparse.ArgumentParser:
         "--config", type=Path, help="truth simulation config YAML (default: anatomical rider)"
     )
     rig.add_argument("--overwrite", action="store_true", help="replace an existing data set")
+    tune = sub.add_parser("tune", help="tune the rider gains to a measured data set")
+    tune.add_argument("dataset", type=Path, help="data set folder")
+    tune.add_argument("--out", type=Path, default=Path("tuned.yaml"), help="tuned parameter set")
+    tune.add_argument("--model", type=Path, help="starting model YAML (default parameters)")
+    tune.add_argument("--parameters", type=Path, help="decision variables YAML (default: 12 gains)")
+    tune.add_argument("--solver", choices=("ga-ps", "cmaes", "bobyqa"), default="ga-ps")
+    tune.add_argument("--levels", nargs="+", default=["heavy"], help="levels tuned on, or all")
+    tune.add_argument("--seed", type=int, default=0)
+    where = tune.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, default=2, help="local worker processes")
+    where.add_argument("--scheduler", help="address of a Dask scheduler (tcp://host:8786)")
+    tune.add_argument(
+        "--signals", nargs="+", help="compared columns (default: ax, trunk w_y, thigh/shank w_z)"
+    )
+    tune.add_argument("--population", type=int, help="GA population (default 120, Table 7)")
+    tune.add_argument("--generations", type=int, help="GA generations (default 20, Table 7)")
+    validate = sub.add_parser("validate", help="validation report of a model on a data set")
+    validate.add_argument("dataset", type=Path, help="data set folder")
+    validate.add_argument("--model", type=Path, help="model YAML (default parameters)")
+    validate.add_argument("--out", type=Path, default=Path("validation"), help="report folder")
+    validate.add_argument("--overwrite", action="store_true", help="replace an existing report")
     return parser
+
+
+def _tune(args) -> int:
+    from scooter_drake.runs import RunFormatError
+    from scooter_drake.tuning.workflow import tune
+
+    options = {}
+    if args.population is not None:
+        options["population_size"] = args.population
+    if args.generations is not None:
+        options["max_generations"] = args.generations
+    try:
+        outcome = tune(
+            args.dataset,
+            args.out,
+            model=args.model,
+            parameters=args.parameters,
+            levels=tuple(args.levels),
+            solver=args.solver,
+            seed=args.seed,
+            workers=args.workers if args.scheduler is None else 1,
+            scheduler=args.scheduler,
+            options=options or None,
+            **({"signals": tuple(args.signals)} if args.signals else {}),
+        )
+    except (OSError, ValueError, RunFormatError) as err:
+        print(f"scooter-drake tune: {err}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    result = outcome.result
+    print(
+        f"wrote {args.out}: cost {result.cost:.4f} after {result.n_evaluations} evaluations "
+        f"in {outcome.wall_time_s:.0f} s; report in {args.out.stem}_report/"
+    )
+    return 0
+
+
+def _validate(args) -> int:
+    from scooter_drake.runs import RunFormatError
+    from scooter_drake.tuning.workflow import validate
+
+    try:
+        tables = validate(args.dataset, args.out, model=args.model, overwrite=args.overwrite)
+    except (OSError, ValueError, RunFormatError) as err:
+        print(f"scooter-drake validate: {err}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    totals = ", ".join(f"{r.level} {r.total_eps:.2f}" for r in tables["totals"].itertuples())
+    print(f"wrote {args.out}/report.md; total error per level: {totals}")
+    return 0
 
 
 def _rig(args) -> int:
@@ -180,7 +251,13 @@ def main(argv: list[str] | None = None) -> int:
     if not argv or (argv[0].startswith("-") and argv[0] not in ("-h", "--help")):
         argv = ["simulate", *argv]
     args = parser.parse_args(argv)
-    handlers = {"simulate": _simulate, "check": _check, "rig": _rig}
+    handlers = {
+        "simulate": _simulate,
+        "check": _check,
+        "rig": _rig,
+        "tune": _tune,
+        "validate": _validate,
+    }
     return handlers[args.command](args)
 
 

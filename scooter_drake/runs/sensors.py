@@ -308,22 +308,25 @@ class RunVariation:
     Parameters
     ----------
     braking_level_sd : float
-        Jitter of the brake severity S_b [dimensionless]; result clipped to [0, 1].
+        Jitter of the brake severity S_b [dimensionless, absolute]; result clipped to [0, 1].
+        Default 0.01: a rider repeats a lever position to about 1 % of its travel, i.e. 5 % of
+        the light level (0.2).
     onset_time_sd_s : float
         Jitter of the braking onset time [s].
     initial_speed_sd_mps : float
         Jitter of the cruise speed before braking [m/s]; result clipped to >= 0.
     trigger_offset_mean_s : float
-        Mean clock offset of the body acquisition system [s].
+        Mean clock offset of the body acquisition system [s]. Default 12 ms: the order of a
+        Bluetooth IMU system's latency against a wired logger triggered by the same pulse.
     trigger_offset_sd_s : float
         Jitter of that offset [s].
     """
 
-    braking_level_sd: float = 0.05
+    braking_level_sd: float = 0.01
     onset_time_sd_s: float = 0.2
     initial_speed_sd_mps: float = 0.3
-    trigger_offset_mean_s: float = 0.0
-    trigger_offset_sd_s: float = 0.0
+    trigger_offset_mean_s: float = 0.012
+    trigger_offset_sd_s: float = 0.003
 
     def __post_init__(self) -> None:
         for name in (
