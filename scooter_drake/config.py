@@ -158,6 +158,8 @@ class SimulationConfig:
     powertrain: PowertrainParams = dataclasses.field(default_factory=default_powertrain)
     numerics: NumericsConfig = dataclasses.field(default_factory=NumericsConfig)
     gravity_mps2: float = 9.81
+    # Physical effects added to the model (scooter_drake.effects): {effect: {parameter: value}}.
+    effects: dict[str, dict[str, float]] = dataclasses.field(default_factory=dict)
 
 
 def load_config(path: str | Path | None = None) -> SimulationConfig:
@@ -172,6 +174,9 @@ def load_config(path: str | Path | None = None) -> SimulationConfig:
             schema=SimulationConfig, filename=str(path), defaults=SimulationConfig()
         )
         validate(config)
+        from scooter_drake.effects import active_effects
+
+        active_effects(config)  # unknown effects or out-of-range effect parameters
     except (RuntimeError, ValueError, TypeError, AssertionError) as err:
         raise ValueError(f"{path}: invalid simulation config: {err}") from None
     return config

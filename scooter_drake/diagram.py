@@ -29,6 +29,7 @@ from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import (
     AddMultibodyPlantSceneGraph,
     DiscreteContactApproximation,
+    ExternallyAppliedSpatialForceMultiplexer,
     MultibodyPlant,
 )
 from pydrake.systems.framework import Diagram, DiagramBuilder
@@ -41,6 +42,7 @@ from scooter_drake.config import (
     model_directory,
     resolve_model_path,
 )
+from scooter_drake.effects import active_effects
 from scooter_drake.rider import add_anatomical_rider, add_rider_systems
 from scooter_drake.systems.driver import MakeDriverProfile
 from scooter_drake.systems.powertrain import MakePowertrain
@@ -97,12 +99,19 @@ def MakeScooterDiagram(
     meshcat=None,
     extra_systems: tuple[ExtraSystems, ...] = (),
 ) -> ScooterDiagram:
-    """Build the scooter-and-rider diagram described by ``config``."""
+    """Build the scooter-and-rider diagram described by ``config``.
+
+    Physical effects named in ``config.effects`` (see :mod:`scooter_drake.effects`) act through
+    their hooks: config transform, command filter, extra spatial forces, rider torques.
+    """
+    effects = active_effects(config)
+    for effect, values in effects:
+        config = effect.configure(config, values)
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=config.numerics.time_step_s)
     plant.set_name("plant")
     plant.mutable_gravity_field().set_gravity_vector([0.0, 0.0, -config.gravity_mps2])
-    systems: dict = {}
+    systems: dict = {"effects": effects}
     _add_models(plant, config, systems)
     plant.Finalize()
     indices = _state_indices(plant)
@@ -190,7 +199,10 @@ def _add_commands_and_powertrain(builder, plant, config, indices: StateIndices, 
     inputs = builder.AddSystem(Multiplexer([2, 1]))
     inputs.set_name("powertrain_inputs")
     builder.Connect(plant.get_state_output_port(), front_speed.get_input_port())
-    builder.Connect(driver.get_output_port(), inputs.get_input_port(0))
+    commands = driver.get_output_port()
+    for effect, values in systems["effects"]:
+        commands = effect.command_filter(builder, commands, values, config)
+    builder.Connect(commands, inputs.get_input_port(0))
     builder.Connect(front_speed.get_output_port(), inputs.get_input_port(1))
     builder.Connect(inputs.get_output_port(), powertrain.get_input_port())
     systems.update(driver=driver, powertrain=powertrain)
@@ -265,9 +277,17 @@ def _add_tyres(builder, plant, config, indices: StateIndices, tyre, systems) -> 
     ]
     if actuator_joints != [f"{wheel}_wheel_spin" for wheel in WHEELS]:
         raise RuntimeError(f"unexpected scooter actuators {actuator_joints}")
-    builder.Connect(
-        tyres.GetOutputPort("spatial_forces"), plant.get_applied_spatial_force_input_port()
-    )
+    forces = [tyres.GetOutputPort("spatial_forces")]
+    for effect, values in systems["effects"]:
+        forces += effect.spatial_forces(builder, plant, systems, values, config)
+    if len(forces) == 1:
+        builder.Connect(forces[0], plant.get_applied_spatial_force_input_port())
+    else:
+        mux = builder.AddSystem(ExternallyAppliedSpatialForceMultiplexer(len(forces)))
+        mux.set_name("spatial_force_mux")
+        for number, port in enumerate(forces):
+            builder.Connect(port, mux.get_input_port(number))
+        builder.Connect(mux.get_output_port(), plant.get_applied_spatial_force_input_port())
     builder.Connect(tyres.GetOutputPort("axle_torques"), plant.get_actuation_input_port(scooter))
     systems["tyres"] = tyres
 

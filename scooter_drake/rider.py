@@ -320,7 +320,7 @@ def extra_stiffness(config, q0) -> dict:
 
 def add_rider_systems(builder, plant, config, systems) -> dict:
     """Controller, implicit-PD desired state, gyroscopes; returns loggers to merge."""
-    from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
+    from pydrake.systems.primitives import Adder, ConstantVectorSource, LogVectorOutput
 
     from scooter_drake.systems.imu import add_rider_gyroscopes
     from scooter_drake.systems.joint_control import RiderJointController
@@ -338,7 +338,17 @@ def add_rider_systems(builder, plant, config, systems) -> dict:
     )
     controller.set_name("rider_joint_control")
     builder.Connect(plant.get_state_output_port(), controller.get_input_port())
-    builder.Connect(controller.get_output_port(), plant.get_actuation_input_port(info.instance))
+    extra_torques = []
+    for effect, values in systems.get("effects", ()):
+        extra_torques += effect.rider_torques(builder, plant, systems, values, config)
+    torque = controller.get_output_port()
+    if extra_torques:  # effects' torques (e.g. a reflex delay) add to the controller's
+        adder = builder.AddSystem(Adder(1 + len(extra_torques), torque.size()))
+        adder.set_name("rider_torque_sum")
+        for number, port in enumerate([torque, *extra_torques]):
+            builder.Connect(port, adder.get_input_port(number))
+        torque = adder.get_output_port()
+    builder.Connect(torque, plant.get_actuation_input_port(info.instance))
     if info.pd_mode == "implicit":
         desired = np.concatenate([controller.q0_actuators, np.zeros(len(controller.q0_actuators))])
         source = builder.AddSystem(ConstantVectorSource(desired))

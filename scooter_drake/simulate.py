@@ -162,6 +162,8 @@ def to_dataframe(built: ScooterDiagram, context) -> pd.DataFrame:
     frame = pd.DataFrame(
         {name: np.asarray(values[:n], dtype=float) for name, values in columns.items()}
     )
+    for effect, values in built.systems.get("effects", ()):
+        frame = effect.measure(frame, values, built.config)
     frame.attrs["t_brake_s"] = built.config.maneuver.t_brake_s
     frame.attrs["time_step_s"] = built.config.numerics.time_step_s
     return frame
