@@ -36,18 +36,39 @@ TRUTH_FACTORS = {
 }
 
 
+# Posture truth: leg and arm extra stiffness [N m/rad] and damping time [s] (defaults 200, 250,
+# 0.015).
+POSTURE_TRUTH = (260.0, 190.0, 0.02)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--out", type=Path, default=Path("recovery"))
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--solver", default="ga-ps")
+    parser.add_argument(
+        "--set",
+        choices=("gains", "posture"),
+        default="gains",
+        help="gains: the 12 Table 6 gains (sdf/tuning_parameters.yaml); posture: the 3 "
+        "posture-stiffness parameters (sdf/tuning_posture_parameters.yaml)",
+    )
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     truth = anatomical_truth()
-    for dof, (fp, fd) in TRUTH_FACTORS.items():
-        kp, kd = truth.model.rider_gains[dof]
-        truth.model.rider_gains[dof] = [kp * fp, kd * fd]
+    if args.set == "gains":
+        parameters_file = None
+        for dof, (fp, fd) in TRUTH_FACTORS.items():
+            kp, kd = truth.model.rider_gains[dof]
+            truth.model.rider_gains[dof] = [kp * fp, kd * fd]
+    else:
+        from scooter_drake.config import model_directory
+
+        parameters_file = model_directory() / "tuning_posture_parameters.yaml"
+        truth.model.rider_extra_stiffness_Nm_per_rad = POSTURE_TRUTH[0]
+        truth.model.rider_arm_extra_stiffness_Nm_per_rad = POSTURE_TRUTH[1]
+        truth.model.rider_extra_damping_s = POSTURE_TRUTH[2]
     data = args.out / "data"
     start = time.perf_counter()
     if not (data / "heavy_1.csv").exists():
@@ -59,7 +80,7 @@ def main() -> None:
         data, args.out / "tuned.yaml", solver=args.solver, seed=args.seed, workers=args.workers
     )
     objective = outcome.objective
-    parameters = load_parameters(None)
+    parameters = load_parameters(parameters_file)
     x_true = parameters.values_in(truth)
     x_tuned = np.asarray(outcome.result.x)
     x_default = parameters.values_in(copy.deepcopy(objective.base_config))

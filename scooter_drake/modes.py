@@ -29,18 +29,21 @@ fast, non-physical mode, and the impulse is large and nonlinear in the perturbat
 perturbations are taken *inside* the constraint-respecting subspace, position and velocity
 directions in the null space of the constraint Jacobian J_c (``J_c dtheta = 0``,
 ``J_c dv = 0``), and the step map is restricted to it. That subspace is invariant to first order
-(the dynamics keep satisfied constraints satisfied); :attr:`Linearization.constraint_leak` reports
-how much of a step's response leaves it (relative, about 1e-3 or less). Foot-deck contact is
-compliant point contact and stays in the model as it is (it is not a constraint).
+(the dynamics keep satisfied constraints satisfied); :attr:`Linearization.constraint_leak`
+reports how much of a step's response leaves it (relative; 8e-5 at the anatomical cruise).
+Foot-deck contact is compliant point contact and stays in the model as it is (no constraint).
 
 Eigenvalues. Discrete eigenvalues z of the reduced map become continuous ones
 ``s = ln(z) / dt``; frequency ``f = |Im s| / 2 pi``, damping ratio ``zeta = -Re s / |s|``.
 Participation: kinetic-energy share of each generalized velocity in the mode,
 ``M_ii |phi_i|^2 / sum_j M_jj |phi_j|^2`` with ``phi`` the velocity part of the eigenvector
 (left and right joints of the rider summed); the in-plane share is the share of the bodies'
-kinetic energy in x, z translation and pitch rotation; the sway share is the share of the
-modal kinetic energy in the rider's centre-of-mass motion fore-aft relative to the deck,
-``m_rider |v_com,x (deck frame)|^2 / (phi^H M phi)``.
+kinetic energy in x, z translation and pitch rotation; the rider share is the kinetic energy
+of the rider's motion relative to the deck over that plus the scooter's; the sway ratio is the part
+of the rider's relative kinetic energy carried by its centre of mass moving fore-aft on the deck.
+The rider's fore-aft sway mode is the oscillation of the rider on the scooter (rider share
+>= 0.5, damping ratio < 0.5) with the largest sway ratio. The lumped rider is welded to the deck
+and has none: its fore-aft swing is the deck pitch mode, which carries it rigidly.
 
 Public API: :func:`linearize_step`, :func:`discrete_to_continuous`, :func:`modal_parameters`,
 :func:`modes_table`, :func:`cruise_linearization`, :func:`cruise_modes`, :func:`sway_mode`,
@@ -79,7 +82,7 @@ MODE_COLUMNS = (
     "dominant_dofs",
     "in_plane_share",
     "rider_share",
-    "sway_share",
+    "sway_ratio",
     "label",
 )
 
@@ -157,8 +160,6 @@ class Linearization:
     body_jacobians: list  # per body: (mass, world inertia about CoM, J_spatial 6 x nv, is_rider)
     rider_terms: list  # per rider body: (mass, inertia in deck frame, J relative to the deck)
     rider_com_jacobian: np.ndarray | None  # (3, nv) rider CoM velocity rel. deck, deck frame
-    sway_jacobian: np.ndarray  # (nv,) rider CoM world-x velocity relative to the base of support
-    rider_mass_kg: float
     constraint_leak: float  # relative norm of the response outside the constraint subspace
     removed: list[str]  # the neutral / cyclic position directions taken out
     steps: int  # diagram steps taken
@@ -307,42 +308,22 @@ def _rider_relative_terms(built: ScooterDiagram, plant_context):
     return terms, R_DW @ (J_com - J_deck_point)
 
 
-def _sway_jacobian(built: ScooterDiagram, plant_context) -> tuple[np.ndarray, float]:
-    """Row mapping v to the rider CoM's world-x velocity relative to the deck-top point under
-    the feet (the sole midpoint; for the lumped rider the deck top under its CoM), and the
-    rider's mass: the fore-aft sway of the CoM over its base of support."""
-    plant = built.plant
-    world = plant.world_frame()
-    deck = plant.GetBodyByName("deck")
-    rider = built.systems.get("rider")
-    if rider is None:
-        instances = [plant.GetModelInstanceByName("rider_lumped")]
-        p_com_D = np.asarray(built.config.model.lumped_rider_com_in_deck_m, dtype=float)
-        p_base_D = np.array([p_com_D[0], 0.0, 0.020])  # deck top (scooter.sdf frame deck_top)
-    else:
-        instances = [rider.instance]
-        p_base_D = rider.X_DS.translation()
-    J_com = plant.CalcJacobianCenterOfMassTranslationalVelocity(
-        plant_context, instances, JacobianWrtVariable.kV, world, world
-    )
-    J_base = plant.CalcJacobianTranslationalVelocity(
-        plant_context, JacobianWrtVariable.kV, deck.body_frame(), p_base_D, world, world
-    )
-    return (J_com - J_base)[0], plant.CalcTotalMass(plant_context, instances)
-
-
 def linearize_step(
     built: ScooterDiagram,
     context,
     *,
-    eps_position: float = 1e-6,
-    eps_velocity: float = 1e-5,
+    eps_position: float = 1e-4,
+    eps_velocity: float = 1e-3,
 ) -> Linearization:
     """Central-difference Jacobian of one diagram step about the state of ``context``.
 
     ``eps_position`` [m or rad] and ``eps_velocity`` [m/s or rad/s] are the perturbation sizes
-    along unit tangent directions. See the module docstring for the reduction (neutral x,
-    cyclic wheel angles removed; perturbations inside the hand-constraint null space).
+    along unit tangent directions. SAP solves each step to a relative tolerance, not exactly,
+    so much smaller perturbations drown in its residual (at 1e-7 / 1e-6 the anatomical map
+    comes out as the identity); the frequencies and damping ratios of the anatomical cruise
+    agree to 3 digits from 1e-5 / 1e-4 to 3e-4 / 3e-3. See the module docstring for the
+    reduction (neutral x, cyclic wheel angles removed; perturbations inside the hand-constraint
+    null space).
     """
     plant = built.plant
     nq, nv = plant.num_positions(), plant.num_velocities()
@@ -400,7 +381,6 @@ def linearize_step(
     else:
         leak = 0.0
     rider_terms, rider_com_jacobian = _rider_relative_terms(built, ctx0)
-    sway_jacobian, rider_mass = _sway_jacobian(built, ctx0)
     return Linearization(
         A=A,
         basis=basis,
@@ -410,8 +390,6 @@ def linearize_step(
         body_jacobians=_body_terms(built, ctx0),
         rider_terms=rider_terms,
         rider_com_jacobian=rider_com_jacobian,
-        sway_jacobian=sway_jacobian,
-        rider_mass_kg=rider_mass,
         constraint_leak=leak,
         removed=removed,
         steps=step.steps,
@@ -462,24 +440,24 @@ def _energy(mass, inertia, J, phi_v) -> float:
 
 
 def _rider_shares(lin: Linearization, phi_v: np.ndarray) -> tuple[float, float]:
-    """(rider share, sway share) of a mode.
+    """(rider share, sway ratio) of a mode; both 0 for the welded lumped rider.
 
-    rider share: the rider's kinetic energy relative to the deck over that plus the scooter's
-    (absolute) kinetic energy (0 for the welded lumped rider). sway share: the kinetic energy
-    of the rider's mass moving with its CoM's fore-aft velocity over its base of support,
-    ``m_rider |v_com,x - v_base,x|^2``, over the modal kinetic energy ``phi^H M phi``.
+    rider share: kinetic energy of the rider's motion relative to the deck (deck frame) over
+    that plus the scooter's kinetic energy. sway ratio: the part of the rider's relative
+    kinetic energy carried by its centre of mass moving fore-aft on the deck,
+    ``m |v_com,x|^2 / sum_i (m_i |v_i|^2 + w_i^T I_i w_i)`` (in [0, 1]).
     """
-    modal = float(np.real(np.conj(phi_v) @ lin.mass_matrix @ phi_v))
-    sway = lin.rider_mass_kg * abs(lin.sway_jacobian @ phi_v) ** 2 / modal
     if lin.rider_com_jacobian is None:
-        return 0.0, float(sway)
+        return 0.0, 0.0
     relative = sum(_energy(m, inertia, J, phi_v) for m, inertia, J in lin.rider_terms)
     scooter = sum(
         _energy(m, inertia, J, phi_v)
         for m, inertia, J, is_rider in lin.body_jacobians
         if not is_rider
     )
-    return float(relative / (relative + scooter)), float(sway)
+    mass = sum(m for m, _, _ in lin.rider_terms)
+    com_x = mass * abs(lin.rider_com_jacobian[0] @ phi_v) ** 2
+    return float(relative / (relative + scooter)), float(com_x / relative)
 
 
 def _format_shares(shares: dict, count: int = 4, minimum: float = 0.05) -> str:
@@ -487,11 +465,15 @@ def _format_shares(shares: dict, count: int = 4, minimum: float = 0.05) -> str:
     return ", ".join(f"{k} {100 * v:.0f}%" for k, v in top)
 
 
-def _label(shares: dict) -> str:
-    deck = {k: v for k, v in shares.items() if k.startswith("deck_")}
-    if sum(deck.values()) >= 0.5:
-        z, pitch = deck.get("deck_z", 0.0), deck.get("deck_pitch", 0.0)
-        return "deck bounce (tyres)" if z >= pitch else "deck pitch (tyres)"
+def _label(shares: dict, rider_share: float, has_rider_dofs: bool) -> str:
+    """Whole-vehicle modes (the rider moves with the scooter) are named bounce or pitch on the
+    tyres; rider modes by their leading DoF."""
+    if not has_rider_dofs or rider_share < 0.5:
+        vertical = shares.get("deck_z", 0.0) + shares.get("trunk_vz", 0.0)
+        pitch = sum(shares.get(k, 0.0) for k in ("deck_pitch", "deck_x", "trunk_wy", "trunk_vx"))
+        kind = "bounce" if vertical >= pitch else "pitch"
+        who = "scooter + rider" if has_rider_dofs else "deck + rigid rider"
+        return f"{who} {kind} (tyres)"
     return "rider: " + next(iter(shares))
 
 
@@ -505,7 +487,7 @@ def modes_table(
     """One row per oscillatory mode below ``max_frequency_hz``, sorted by frequency.
 
     Columns: frequency_Hz, damping_ratio, dominant_dofs (kinetic-energy shares, text),
-    in_plane_share, sway_share, label; ``attrs['shares']`` holds each mode's full share dict
+    in_plane_share, sway_ratio, label; ``attrs['shares']`` holds each mode's full share dict
     and ``attrs['sway_index']`` the row of the rider's fore-aft sway mode (None without one).
     """
     z, vectors = np.linalg.eig(lin.A)
@@ -529,21 +511,19 @@ def modes_table(
                 "dominant_dofs": _format_shares(shares),
                 "in_plane_share": in_plane,
                 "rider_share": rider_share,
-                "sway_share": sway,
-                "label": _label(shares),
+                "sway_ratio": sway,
+                "label": _label(shares, rider_share, lin.rider_com_jacobian is not None),
             }
         )
         all_shares.append(shares)
     table = pd.DataFrame(rows, columns=list(MODE_COLUMNS))
+    # The rider's fore-aft sway: an oscillation of the rider on the scooter (rider share >= 0.5,
+    # damping ratio < 0.5) whose relative motion is most a fore-aft CoM motion.
     sway_index = None
-    if len(table):
-        candidate = int(table["sway_share"].to_numpy().argmax())
-        if table["sway_share"].iloc[candidate] > 0.1:
-            sway_index = candidate
-            if lin.rider_com_jacobian is not None:
-                table.loc[candidate, "label"] = "rider fore-aft sway"
-            else:
-                table.loc[candidate, "label"] += ": rigid rider sways with it"
+    candidates = (table["rider_share"] >= 0.5) & (table["damping_ratio"] < 0.5)
+    if candidates.any():
+        sway_index = int(table["sway_ratio"].where(candidates, -1.0).to_numpy().argmax())
+        table.loc[sway_index, "label"] = "rider fore-aft sway"
     table.attrs["shares"] = all_shares
     table.attrs["sway_index"] = sway_index
     table.attrs["constraint_leak"] = lin.constraint_leak
@@ -573,8 +553,8 @@ def _below_motor_cutoff(built: ScooterDiagram, context, margin_radps: float) -> 
     Without driving resistances the cruise settles onto the motor's cut-off speed from below,
     i.e. onto the kink between the torque fade and the zero-torque branch, where the step map
     is not differentiable (central differences would average the two slopes, by an amount that
-    depends on the perturbation size). Moving the point a hair below the kink (1e-3 rad/s is
-    4e-4 km/h) makes the differences see the engaged fade branch, the side the cruise lives on.
+    depends on the perturbation size). Moving the point a hair below the kink (1e-2 rad/s is
+    0.004 km/h) makes the differences see the engaged fade branch, the side the cruise lives on.
     Returns the applied scale factor (1.0 when the wheel is already far enough below).
     """
     plant = built.plant
@@ -590,7 +570,7 @@ def _below_motor_cutoff(built: ScooterDiagram, context, margin_radps: float) -> 
 
 
 def cruise_linearization(
-    config: SimulationConfig, saved=None, *, motor_margin_radps: float = 1e-3, **kwargs
+    config: SimulationConfig, saved=None, *, motor_margin_radps: float = 1e-2, **kwargs
 ) -> Linearization:
     """:func:`linearize_step` about the saved cruise (``simulate.cruise_state(config)``).
 
@@ -633,7 +613,7 @@ def dominant_frequency(
     signal,
     fs: float,
     *,
-    f_min: float = 0.5,
+    f_min: float = 1.0,
     f_max: float | None = None,
     pad: int = 16,
 ) -> float:

@@ -34,10 +34,14 @@ from scooter_drake.systems.driver import braking_level_value
 from scooter_drake.tuning.cost import DEFAULT_SIGNALS, DEFAULT_WINDOW_S, cost
 from scooter_drake.tuning.parameters import ParameterSet
 
-# Parameter paths that leave the cruise state unchanged (see the module docstring).
+# Parameter paths that leave the cruise state unchanged (see the module docstring): the joint
+# gains, including the added posture stiffness and damping (the same argument holds for them).
 # Brake torques act only once S_b > 0, i.e. after the onset.
 CRUISE_NEUTRAL_PATHS = (
     "model.rider_gains",
+    "model.rider_extra_stiffness_Nm_per_rad",
+    "model.rider_arm_extra_stiffness_Nm_per_rad",
+    "model.rider_extra_damping_s",
     "maneuver.braking_level",
     "maneuver.braking_s",
     "powertrain.front_brake_torque_Nm",
@@ -61,7 +65,7 @@ def prepare_run(
     signals: Sequence[str] = DEFAULT_SIGNALS,
     *,
     onset_from_metadata: bool = False,
-    body_cutoff_hz: float = BODY_CUTOFF_HZ,
+    body_cutoff_hz: float | None = BODY_CUTOFF_HZ,
 ) -> PreparedRun:
     """Align, filter and time a measured run (paper section 3.1)."""
     missing = [s for s in signals if s not in run.data.columns]
@@ -71,7 +75,7 @@ def prepare_run(
         )
     data = align_body_to_vehicle(run.data, run.meta.trigger_offset_s)
     body = [c for c in signals if c in BODY_SIGNALS]
-    if body:
+    if body and body_cutoff_hz is not None:  # None: raw signals (the diagnosis weighs noise)
         data = lowpass(data, body, cutoff_hz=body_cutoff_hz)
     if onset_from_metadata:
         if run.meta.t_brake_s is None:

@@ -117,9 +117,7 @@ def tune(
     return TuneOutcome(tuned, result, objective, wall)
 
 
-def validate(
-    dataset, out_dir, *, model=None, signals=DEFAULT_SIGNALS, overwrite=False
-) -> dict:
+def validate(dataset, out_dir, *, model=None, signals=DEFAULT_SIGNALS, overwrite=False) -> dict:
     """Write the validation report of ``model`` (default parameters) against ``dataset``."""
     config = load_model(model)
     runs = prepared_runs(dataset, signals)
