@@ -77,7 +77,12 @@ def main() -> None:
     (args.out / "truth.yaml").write_text(dump_config(truth))
 
     outcome = tune(
-        data, args.out / "tuned.yaml", solver=args.solver, seed=args.seed, workers=args.workers
+        data,
+        args.out / "tuned.yaml",
+        solver=args.solver,
+        seed=args.seed,
+        workers=args.workers,
+        parameters=parameters_file,
     )
     objective = outcome.objective
     parameters = load_parameters(parameters_file)

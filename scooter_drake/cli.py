@@ -7,6 +7,7 @@ check      validate a measured run or a data set folder and print a summary
 rig        virtual test rig: write a measured campaign (3 levels x 3 repetitions) from a truth model
 tune       tune the rider's joint gains to a measured data set (paper section 3.2)
 validate   compare a model with a measured data set: the paper's errors, Pearson R, RMS, figures
+sweep      run a grid or random sample of braking runs from a spec YAML: metrics table and plots
 """
 
 from __future__ import annotations
@@ -105,12 +106,78 @@ def build_parser() -> argparse.ArgumentParser:
     )
     tune.add_argument("--population", type=int, help="GA population (default 120, Table 7)")
     tune.add_argument("--generations", type=int, help="GA generations (default 20, Table 7)")
+    diagnose = sub.add_parser("diagnose", help="find the physical effect the model lacks")
+    diagnose.add_argument("dataset", type=Path, help="data set folder")
+    diagnose.add_argument("--model", type=Path, help="(tuned) model YAML (default parameters)")
+    diagnose.add_argument("--out", type=Path, default=Path("diagnosis"), help="report folder")
+    diagnose.add_argument("--fit-levels", nargs="+", default=["heavy"], help="levels fitted on")
+    diagnose.add_argument("--candidates", nargs="+", help="effects to try (default: all)")
+    diagnose.add_argument("--workers", type=int, default=2, help="parallel processes")
+    diagnose.add_argument("--overwrite", action="store_true", help="replace an existing report")
     validate = sub.add_parser("validate", help="validation report of a model on a data set")
     validate.add_argument("dataset", type=Path, help="data set folder")
     validate.add_argument("--model", type=Path, help="model YAML (default parameters)")
     validate.add_argument("--out", type=Path, default=Path("validation"), help="report folder")
     validate.add_argument("--overwrite", action="store_true", help="replace an existing report")
+    sweep = sub.add_parser("sweep", help="parameter sweep of braking runs: metrics table, plots")
+    sweep.add_argument("spec", type=Path, help="sweep spec YAML (base config, parameters, metrics)")
+    sweep.add_argument(
+        "--out",
+        type=_output_path,
+        default=Path("sweep.parquet"),
+        help="results table (Parquet or CSV); finished runs are logged to <out>.runs.jsonl and a "
+        "rerun does only the missing ones",
+    )
+    where = sweep.add_mutually_exclusive_group()
+    where.add_argument("--scheduler", help="address of a Dask scheduler (tcp://host:8786)")
+    where.add_argument(
+        "--local-cluster", action="store_true", help="run on a Dask LocalCluster of --workers"
+    )
+    sweep.add_argument("--workers", type=int, default=2, help="local worker processes (default 2)")
+    sweep.add_argument("--no-plots", action="store_true", help="write the table only")
+    sweep.add_argument("--quiet", action="store_true", help="no progress bar")
     return parser
+
+
+def _sweep(args) -> int:
+    from scooter_drake.simulate import SimulationDivergedError
+    from scooter_drake.sweep import load_spec, run_sweep, sweep_summary, write_plots
+
+    if args.workers < 1:
+        print("scooter-drake sweep: --workers must be >= 1", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    try:
+        spec = load_spec(args.spec)
+    except (OSError, ValueError) as err:
+        print(f"scooter-drake sweep: {err}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    try:
+        table = run_sweep(
+            spec,
+            args.out,
+            workers=args.workers,
+            scheduler=args.scheduler,
+            local_cluster=args.local_cluster,
+            progress=not args.quiet,
+        )
+    except (OSError, ValueError) as err:
+        print(f"scooter-drake sweep: {err}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except SimulationDivergedError as err:
+        print(f"scooter-drake sweep: {err}", file=sys.stderr)
+        return EXIT_FAILED
+    figures = [] if args.no_plots else write_plots(table, spec, args.out)
+    summary = sweep_summary(spec, args.out)
+    print(
+        f"wrote {args.out} ({len(table)} runs, {summary['from_cruise']} restarted from a cruise, "
+        f"{summary['diverged']} diverged)"
+        + (
+            f" and {len(figures)} figures ({figures[0].parent}/{args.out.stem}_*.png)"
+            if figures
+            else ""
+        )
+    )
+    return 0
 
 
 def _tune(args) -> int:
@@ -144,6 +211,29 @@ def _tune(args) -> int:
         f"wrote {args.out}: cost {result.cost:.4f} after {result.n_evaluations} evaluations "
         f"in {outcome.wall_time_s:.0f} s; report in {args.out.stem}_report/"
     )
+    return 0
+
+
+def _diagnose(args) -> int:
+    from scooter_drake.diagnosis.report import diagnose
+    from scooter_drake.runs import RunFormatError
+    from scooter_drake.tuning.workflow import load_model
+
+    try:
+        result = diagnose(
+            args.dataset,
+            args.out,
+            model=load_model(args.model),
+            fit_levels=tuple(args.fit_levels),
+            candidates=args.candidates,
+            workers=args.workers,
+            overwrite=args.overwrite,
+        )
+    except (OSError, ValueError, RunFormatError) as err:
+        print(f"scooter-drake diagnose: {err}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    found = result.chosen or "nothing significant"
+    print(f"wrote {args.out}/report.md in {result.wall_time_s:.0f} s; missing effect: {found}")
     return 0
 
 
@@ -257,6 +347,8 @@ def main(argv: list[str] | None = None) -> int:
         "rig": _rig,
         "tune": _tune,
         "validate": _validate,
+        "diagnose": _diagnose,
+        "sweep": _sweep,
     }
     return handlers[args.command](args)
 

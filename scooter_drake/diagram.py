@@ -277,6 +277,7 @@ def _add_tyres(builder, plant, config, indices: StateIndices, tyre, systems) -> 
     ]
     if actuator_joints != [f"{wheel}_wheel_spin" for wheel in WHEELS]:
         raise RuntimeError(f"unexpected scooter actuators {actuator_joints}")
+    systems["tyres"] = tyres  # effects' spatial-force hooks may read the tyre forces
     forces = [tyres.GetOutputPort("spatial_forces")]
     for effect, values in systems["effects"]:
         forces += effect.spatial_forces(builder, plant, systems, values, config)

@@ -15,7 +15,8 @@ omega_front_radps      rad/s   front wheel spin relative to the deck (+ rolling 
 omega_rear_radps       rad/s   rear wheel spin relative to the deck
 ax_deck_mps2           m/s^2   deck accelerometer along the deck x axis: specific force
                                (coordinate acceleration minus gravity), so it reads
-                               g sin(pitch) when the deck pitches at rest
+                               -g sin(pitch) when the deck pitches at rest
+az_deck_mps2           m/s^2   the same along the deck z axis (+g at rest on a level road)
 fx_front_N, fx_rear_N  N       tyre longitudinal force (+ forward on the scooter)
 fz_front_N, fz_rear_N  N       tyre vertical load
 slip_front, slip_rear  1       longitudinal slip ratio, Eq. 10 (-1: locked)
@@ -145,6 +146,7 @@ def to_dataframe(built: ScooterDiagram, context) -> pd.DataFrame:
         "omega_front_radps": x[idx.velocity(idx.front_spin)],
         "omega_rear_radps": x[idx.velocity(idx.rear_spin)],
         "ax_deck_mps2": log("deck_accelerometer").data()[0],
+        "az_deck_mps2": log("deck_accelerometer").data()[2],
     }
     tyres = log("tyres").data()
     fields = len(TYRE_FORCE_FIELDS)
@@ -208,6 +210,7 @@ class SavedState:
     time_s: float
     discrete_state: list  # one numpy array per discrete state group of the diagram context
     config_key: str  # pre-braking part of the config it was made with (see cruise_key)
+    plant_state: np.ndarray | None = None  # the plant's [q; v] alone
 
 
 def cruise_key(config: SimulationConfig) -> str:
@@ -226,7 +229,9 @@ def save_state(built: ScooterDiagram, context, config: SimulationConfig) -> Save
         np.array(context.get_discrete_state(i).value(), copy=True)
         for i in range(context.num_discrete_state_groups())
     ]
-    return SavedState(context.get_time(), groups, cruise_key(config))
+    plant_context = built.plant.GetMyContextFromRoot(context)
+    plant_state = np.array(built.plant.GetPositionsAndVelocities(plant_context), copy=True)
+    return SavedState(context.get_time(), groups, cruise_key(config), plant_state)
 
 
 def simulate_to(config: SimulationConfig, time_s: float, *, extra_systems=()) -> SavedState:
@@ -266,11 +271,18 @@ def simulate_from(
         )
     built = MakeScooterDiagram(config, meshcat=meshcat, extra_systems=tuple(extra_systems))
     context = built.diagram.CreateDefaultContext()
-    if len(saved.discrete_state) != context.num_discrete_state_groups():
-        raise ValueError("saved state does not match this diagram's discrete state groups")
     context.SetTime(saved.time_s)
-    for i, values in enumerate(saved.discrete_state):
-        context.get_mutable_discrete_state(i).SetFromVector(values)
+    if len(saved.discrete_state) == context.num_discrete_state_groups():
+        for i, values in enumerate(saved.discrete_state):
+            context.get_mutable_discrete_state(i).SetFromVector(values)
+    elif saved.plant_state is not None:
+        # The diagram has more state than the one saved (an effect added a delay line or a
+        # filter): restore the plant and leave the added states at their defaults, which are
+        # their steady values in the cruise (zero brake command, posture deviation, lag).
+        plant_context = built.plant.GetMyMutableContextFromRoot(context)
+        built.plant.SetPositionsAndVelocities(plant_context, saved.plant_state)
+    else:
+        raise ValueError("saved state does not match this diagram's discrete state groups")
     end = config.maneuver.duration_s if end_time_s is None else end_time_s
     run(built, context, end)
     return to_dataframe(built, context)

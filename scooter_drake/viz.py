@@ -119,3 +119,113 @@ def plot_body_rates(frames: dict, *, t_brake_s: float | None = None, title: str 
     if title:
         fig.suptitle(title)
     return fig
+
+
+# --------------------------------------------------------------------------------------------
+# Sweeps (scooter_drake.sweep): metric vs parameter, heat map of two parameters
+
+_QUANTITY_LABELS = {
+    "braking_level": "brake lever S$_b$",
+    "brake_split": "front share of the brake torque",
+    "rider_mass_kg": "rider mass",
+    "road_friction": "road friction level",
+    "initial_speed_kmh": "initial speed (motor cut-off)",
+    "stopping_distance_m": "stopping distance",
+    "stopping_time_s": "stopping time",
+    "mfdd_mps2": "MFDD",
+    "mean_decel_mps2": "mean deceleration",
+    "peak_decel_mps2": "peak deceleration",
+    "initial_speed_mps": "speed at braking onset",
+}
+# Unit of a name from its SI suffix (longest first).
+_SUFFIX_UNITS = (
+    ("_Nm_per_rad", "N m/rad"),
+    ("_radps", "rad/s"),
+    ("_mps2", "m/s$^2$"),
+    ("_mps", "m/s"),
+    ("_kmh", "km/h"),
+    ("_rad", "rad"),
+    ("_Nm", "N m"),
+    ("_kg", "kg"),
+    ("_m2", "m$^2$"),
+    ("_m", "m"),
+    ("_s", "s"),
+    ("_N", "N"),
+)
+
+
+def quantity_label(name: str, unit: str = "") -> str:
+    """Axis label ``"<quantity> [<unit>]"`` of a column: unit given, or from the SI suffix of the
+    name (``_mps2`` -> m/s^2, ...), or ``-`` (dimensionless)."""
+    if not unit:
+        unit = next((u for suffix, u in _SUFFIX_UNITS if name.endswith(suffix)), "-")
+    text = _QUANTITY_LABELS.get(name, name.replace("_", " "))
+    return f"{text} [{unit}]"
+
+
+def plot_sweep_metric(
+    table: pd.DataFrame, x: str, metric: str, *, by: str | None = None, units=None, title=""
+):
+    """``metric`` against parameter ``x`` of a sweep table: one line per value of ``by`` (up to
+    12 distinct values; more: a scatter coloured by ``by``). Other parameters are averaged over
+    (lines) or left as scatter. Returns the Figure."""
+    import numpy as np
+
+    units = units or {}
+    fig, axis = plt.subplots(figsize=(7, 4.5), constrained_layout=True)
+    if by is not None and table[by].nunique() > 12:
+        points = axis.scatter(table[x], table[metric], c=table[by], cmap="viridis", s=18)
+        fig.colorbar(points, ax=axis, label=quantity_label(by, units.get(by, "")))
+    else:
+        groups = [(None, table)] if by is None else sorted(table.groupby(by), key=lambda g: g[0])
+        for number, (value, group) in enumerate(groups):
+            mean = group.groupby(x)[metric].mean().sort_index()
+            label = None if by is None else f"{value:g}"
+            axis.plot(mean.index, mean.to_numpy(dtype=float), marker="o", color=f"C{number}",
+                      label=label)  # fmt: skip
+        if by is not None:
+            axis.legend(title=quantity_label(by, units.get(by, "")), fontsize=8)
+    axis.set_xlabel(quantity_label(x, units.get(x, "")))
+    axis.set_ylabel(quantity_label(metric, units.get(metric, "")))
+    axis.grid(True, alpha=0.3)
+    if not np.isfinite(table[metric].to_numpy(dtype=float)).any():
+        axis.text(0.5, 0.5, "no finite values", transform=axis.transAxes, ha="center")
+    name = quantity_label(metric).split(" [")[0]
+    axis.set_title(title or f"{name} by {quantity_label(x).split(' [')[0]}")
+    return fig
+
+
+def plot_sweep_heatmap(table: pd.DataFrame, x: str, y: str, metric: str, *, units=None, title=""):
+    """Heat map of ``metric`` over parameters ``x`` and ``y`` (mean over other parameters) for a
+    grid; for scattered (random) designs a scatter coloured by the metric. NaN cells (e.g. no
+    stop) are blank. Returns the Figure."""
+    import numpy as np
+
+    units = units or {}
+    fig, axis = plt.subplots(figsize=(7, 4.5), constrained_layout=True)
+    label = quantity_label(metric, units.get(metric, ""))
+    if table[x].nunique() * table[y].nunique() <= max(4 * len(table), 1) and (
+        table[x].nunique() <= 40 and table[y].nunique() <= 40
+    ):
+        grid = table.pivot_table(index=y, columns=x, values=metric, aggfunc="mean", dropna=False)
+        grid = grid.sort_index().sort_index(axis=1)
+        image = axis.imshow(
+            grid.to_numpy(dtype=float), origin="lower", aspect="auto", cmap="viridis"
+        )
+        axis.set_xticks(range(grid.shape[1]), [f"{v:g}" for v in grid.columns])
+        axis.set_yticks(range(grid.shape[0]), [f"{v:g}" for v in grid.index])
+        values = grid.to_numpy(dtype=float)
+        if values.size <= 120:
+            for (row, col), value in np.ndenumerate(values):
+                if np.isfinite(value):
+                    axis.text(col, row, f"{value:.3g}", ha="center", va="center", fontsize=7,
+                              color="w")  # fmt: skip
+    else:
+        image = axis.scatter(table[x], table[y], c=table[metric], cmap="viridis", s=24)
+    fig.colorbar(image, ax=axis, label=label)
+    if not title and table[metric].isna().any():
+        title = f"{label.split(' [')[0]} (blank: NaN, e.g. no stop within the record)"
+    axis.set_xlabel(quantity_label(x, units.get(x, "")))
+    axis.set_ylabel(quantity_label(y, units.get(y, "")))
+    axis.set_title(title or label.split(" [")[0])
+    return fig

@@ -20,7 +20,7 @@ from nbclient import NotebookClient
 NOTEBOOKS = sorted((Path(__file__).resolve().parent.parent / "notebooks").glob("*.ipynb"))
 KERNEL_NAME = "scooter-drake-test"
 CELL_TIMEOUT_S = 120
-TOTAL_BUDGET_S = 60.0
+TOTAL_BUDGET_S = 300.0  # the issue: all notebooks in under 5 minutes together
 
 
 @pytest.fixture

@@ -105,6 +105,10 @@ def plan_campaign(config: RigConfig) -> list[RigRun]:
 def truth_config(config: RigConfig, run: RigRun) -> SimulationConfig:
     """The truth model's config for one run (the campaign's truth with the run's draws)."""
     truth = copy.deepcopy(config.truth)
+    # Log the truth at every plant step: the sensors sample it at their own 200 Hz grid, which is
+    # offset from the 5 ms log grid, and interpolating the sharp onset transient (deck a_x, a
+    # locking wheel) between 5 ms samples would add an error no sensor makes.
+    truth.numerics.log_period_s = truth.numerics.time_step_s
     truth.maneuver.braking_level = run.braking_level
     truth.maneuver.acceleration_s += run.t_brake_s - truth.maneuver.t_brake_s
     truth.powertrain.cutoff_speed_kmh = run.cutoff_speed_kmh

@@ -1,0 +1,462 @@
+"""Which physical effect is the model missing? Fit each candidate, score it, rank them.
+
+For every candidate effect of the library (:mod:`scooter_drake.diagnosis.effects`) the effect is
+added to the (tuned) model, its one to three parameters are fitted with the rider gains held at
+their tuned values, and the candidate is scored on the fitting runs and on held-out runs.
+
+The error measure is a noise-weighted residual sum of squares: for each signal k and run r, the
+residual (measured - simulated, aligned at each run's braking onset) over the window
+``[t_b - pre_s, t_b + post_s]`` is divided by that run's sensor noise level sigma_{k,r}, measured
+on its own standstill (the rider stands still, the truth is constant: the sample standard
+deviation there is the sensor's noise). Summed over the samples, RSS_w is a chi-square when the
+model is right and the noise white, so RSS_w / N near 1 says the residual is the sensor noise.
+
+Score: the drop in RSS_w, and the Bayesian information criterion
+``BIC = N_eff ln(RSS_w / N) + k ln(N_eff)`` with k the number of fitted parameters and
+``N_eff = N (1 - rho) / (1 + rho)`` the effective number of samples for residuals with lag-1
+autocorrelation rho (Bartlett; the residual of a model error is far from white, and counting
+every 5 ms sample as independent would make any tiny improvement "significant"). A candidate is
+significant when its BIC is lower than the base model's by more than ``BIC_THRESHOLD`` (10:
+"very strong" evidence, Kass & Raftery, J Am Stat Assoc 90 (1995) 773-795) and it also lowers
+the held-out error, so that an effect that only soaks up the fitting runs' noise is not chosen.
+
+Cost of an evaluation. An effect that acts only after the onset (brake actuation, sensors,
+reflex delay, tyre relaxation, friction) restarts each evaluation from the model's cruise state
+just before the onset. One that changes the cruise (drag, rolling resistance, grade) restarts
+from the base cruise ``settle_s`` before the onset with the effect switched on, which lets the
+cruise re-settle (the motor's speed control settles in about 1 s) instead of re-simulating the
+standstill and acceleration.
+"""
+
+import copy
+import dataclasses
+import math
+import time
+from collections.abc import Sequence
+
+import numpy as np
+import pandas as pd
+
+from scooter_drake.config import SimulationConfig
+from scooter_drake.effects import registry
+from scooter_drake.tuning.objective import PreparedRun, with_braking_level
+from scooter_drake.tuning.parameters import Parameter, ParameterSet
+
+BIC_THRESHOLD = 10.0
+DEFAULT_SIGNALS = (
+    "ax_deck_mps2",
+    "omega_front_radps",
+    "omega_rear_radps",
+    "gyro_trunk_y_radps",
+    "gyro_thigh_z_radps",
+    "gyro_shank_z_radps",
+)
+# Effects that act only after the braking onset: one cruise state serves every evaluation.
+AFTER_ONSET = (
+    "brake_actuation",
+    "tyre_relaxation",
+    "road_friction",
+    "neuromuscular_delay",
+    "imu_misalignment",
+    "gyro_bias",
+    "time_offset",
+)
+
+
+@dataclasses.dataclass(frozen=True)
+class NoiseFloor:
+    """Sensor noise standard deviation per run and signal, estimated from the run itself.
+
+    Estimator: the standard deviation of the sample-to-sample differences over the record before
+    braking, divided by sqrt(2), with the 1 % largest differences left out. For white noise of sd
+    s on a signal that changes little between two 5 ms samples (true here before the onset), the
+    differences have sd s * sqrt(2); trimming ignores the few samples where the signal moves.
+    (A median-based estimate fails on quantised channels, whose differences are mostly 0.)
+    """
+
+    sd: dict  # (run_id, signal) -> sd
+
+    @classmethod
+    def from_runs(cls, runs, signals, floor: float = 1e-5) -> "NoiseFloor":
+        sd = {}
+        for run in runs:
+            data = run.data
+            before = data[data.time_s < run.t_brake_s - 0.5]
+            for signal in signals:
+                if signal not in before or len(before) < 20:
+                    continue
+                d = np.diff(before[signal].to_numpy())
+                d = d[np.abs(d) <= np.quantile(np.abs(d), 0.99)]
+                sd[(run.run_id, signal)] = max(float(np.std(d)) / math.sqrt(2.0), floor)
+        return cls(sd)
+
+
+@dataclasses.dataclass
+class ResidualScore:
+    """Weighted residual statistics of one model on a set of runs."""
+
+    rss_w: float  # sum of squared noise-normalised residuals
+    n: int  # number of residual samples
+    rho: float  # lag-1 autocorrelation of the normalised residual
+    per_signal: pd.DataFrame  # run_id, signal, rms, rms_over_noise
+
+    @property
+    def n_eff(self) -> float:
+        rho = min(max(self.rho, 0.0), 0.999)
+        return max(self.n * (1.0 - rho) / (1.0 + rho), 1.0)
+
+    def bic(self, k: int, n_eff: float | None = None) -> float:
+        n_eff = self.n_eff if n_eff is None else n_eff
+        return n_eff * math.log(self.rss_w / self.n) + k * math.log(n_eff)
+
+
+def _residuals(frame, run: PreparedRun, t_b_sim, signals, pre_s, post_s):
+    t = run.data.time_s.to_numpy() - run.t_brake_s
+    window = (t >= -pre_s) & (t <= post_s)
+    t_sim = frame.time_s.to_numpy() - t_b_sim
+    out = {}
+    for signal in signals:
+        if signal not in run.data or signal not in frame:
+            continue
+        sim = np.interp(t[window], t_sim, frame[signal].to_numpy())
+        out[signal] = run.data[signal].to_numpy()[window] - sim
+    return out
+
+
+def score(frames: dict, runs, noise: NoiseFloor, t_b_sim, signals, pre_s, post_s):
+    """:class:`ResidualScore` of simulated ``frames`` (by run id) against ``runs``."""
+    rss, n, lagged, squares = 0.0, 0, 0.0, 0.0
+    rows = []
+    for run in runs:
+        residuals = _residuals(frames[run.run_id], run, t_b_sim, signals, pre_s, post_s)
+        for signal, r in residuals.items():
+            z = r / noise.sd[(run.run_id, signal)]
+            rss += float(z @ z)
+            n += len(z)
+            lagged += float(z[1:] @ z[:-1])
+            squares += float(z[:-1] @ z[:-1])
+            rows.append(
+                {
+                    "run_id": run.run_id,
+                    "signal": signal,
+                    "rms": float(np.sqrt(np.mean(r**2))),
+                    "rms_over_noise": float(np.sqrt(np.mean(z**2))),
+                }
+            )
+    rho = lagged / squares if squares > 0 else 0.0
+    return ResidualScore(rss, n, rho, pd.DataFrame(rows))
+
+
+@dataclasses.dataclass
+class EffectModel:
+    """Simulates the (tuned) model with one or more effects at given parameter values."""
+
+    base: SimulationConfig
+    effect_names: tuple  # effects switched on (their parameters are ``parameters``)
+    parameters: ParameterSet | None  # paths effects.<name>.<param>; None: the base model
+    runs: tuple  # PreparedRun
+    noise: NoiseFloor
+    signals: tuple = DEFAULT_SIGNALS
+    pre_s: float = 0.5
+    post_s: float = 2.0
+    settle_s: float = 3.0
+
+    def __post_init__(self):
+        self._cruise = {}  # (run_id, lead) -> SavedState (picklable: sent to the workers)
+        self._speed_factor = {}  # run_id -> measured / model cruise wheel speed
+
+    @property
+    def after_onset(self) -> bool:
+        return all(name in AFTER_ONSET for name in self.effect_names)
+
+    def config_at(self, x) -> SimulationConfig:
+        config = copy.deepcopy(self.base)
+        # Residuals are taken on the measured time base: log at every plant step so the
+        # interpolation of the sharp onset transient adds no error.
+        config.numerics.log_period_s = config.numerics.time_step_s
+        known = registry()
+        for name in self.effect_names:
+            config.effects.setdefault(name, known[name].defaults())
+        return self.parameters.apply(config, x) if self.parameters is not None else config
+
+    def _run_config(self, config: SimulationConfig, run) -> SimulationConfig:
+        """``config`` with the motor cut-off scaled so the model cruises at the run's speed.
+
+        The runs' cruise speeds differ (about +/-1 km/h) and the model's is set by the cut-off
+        (the motor fades to zero torque at it); matching it per run keeps a speed difference,
+        which is not a missing effect, out of the residual.
+        """
+        factor = self._speed_factor.get(run.run_id, 1.0)
+        powertrain = dataclasses.replace(
+            config.powertrain, cutoff_speed_kmh=config.powertrain.cutoff_speed_kmh * factor
+        )
+        return with_braking_level(dataclasses.replace(config, powertrain=powertrain),
+                                  run.braking_level)  # fmt: skip
+
+    def match_speeds(self, runs) -> None:
+        """Measure each run's cruise wheel speed and set the model's cut-off to match it."""
+        from scooter_drake.simulate import cruise_state, simulate_from
+
+        base = cruise_state(self.base, lead_s=1.0)
+        frame = simulate_from(
+            self.base, base, end_time_s=self.base.maneuver.t_brake_s, strict=False
+        )
+        model_speed = frame["omega_front_radps"].iloc[-100:].mean()
+        for run in runs:
+            before = run.data[run.data.time_s < run.t_brake_s - 0.05]
+            measured = before["omega_front_radps"].iloc[-100:].mean()
+            self._speed_factor[run.run_id] = float(measured / model_speed)
+
+    def _cruise_state(self, run):
+        from scooter_drake.simulate import cruise_state
+
+        lead = 0.1 if self.after_onset else self.settle_s
+        key = (run.run_id, lead)
+        if key not in self._cruise:
+            self._cruise[key] = cruise_state(self._run_config(self.base, run), lead_s=lead)
+        return self._cruise[key]
+
+    def prepare(self, runs) -> "EffectModel":
+        """Compute the cruise states of ``runs`` here (they travel pickled to the workers)."""
+        for run in runs:
+            self._cruise_state(run)
+        return self
+
+    def simulate(self, x, runs=None) -> dict:
+        """Simulated frames by run id (of ``runs``, default the fitting runs) at ``x``."""
+        from scooter_drake.simulate import simulate_from
+
+        config = self.config_at(x)
+        end = config.maneuver.t_brake_s + self.post_s + 0.05
+        frames = {}
+        for run in self.runs if runs is None else runs:
+            frames[run.run_id] = simulate_from(
+                self._run_config(config, run), self._cruise_state(run), end_time_s=end,
+                strict=False,
+            )  # fmt: skip
+        return frames
+
+    def score_at(self, x, runs=None) -> ResidualScore:
+        runs = self.runs if runs is None else runs
+        frames = self.simulate(x, runs)
+        return score(
+            frames, runs, self.noise, self.base.maneuver.t_brake_s, self.signals,
+            self.pre_s, self.post_s,
+        )  # fmt: skip
+
+    def __call__(self, x) -> float:
+        """The fit objective: RSS_w / N (1 when the residual is the sensor noise)."""
+        from scooter_drake.simulate import SimulationDivergedError
+
+        try:
+            s = self.score_at(np.asarray(x, dtype=float))
+        except SimulationDivergedError:
+            return 1e6
+        return s.rss_w / s.n
+
+
+def effect_parameters(names: Sequence[str]) -> ParameterSet:
+    """The bounded parameters of the named effects, as tuning parameters."""
+    known = registry()
+    params = []
+    for name in names:
+        for p in known[name].parameters:
+            start = p.neutral if p.lower <= p.neutral <= p.upper else 0.5 * (p.lower + p.upper)
+            params.append(
+                Parameter(
+                    name=f"{name}.{p.name}",
+                    path=f"effects.{name}.{p.name}",
+                    lower=p.lower,
+                    upper=p.upper,
+                    initial=start,
+                    unit=p.unit,
+                    description=p.description,
+                )
+            )
+    return ParameterSet(params)
+
+
+@dataclasses.dataclass
+class CandidateResult:
+    name: str
+    x: np.ndarray
+    names: list
+    units: list
+    fit: ResidualScore
+    held_out: ResidualScore | None
+    evaluations: int
+    wall_time_s: float
+    uncertainty: np.ndarray  # 1-sigma from the curvature of the fit objective (nan if unknown)
+
+
+def _uncertainty(model: EffectModel, x, base_value, n_eff) -> np.ndarray:
+    """1-sigma of each parameter from a finite-difference curvature of RSS_w/N.
+
+    Near the optimum RSS_w(x) ~ RSS_min + (x - x*)^2 / var * (RSS_min / N_eff); the second
+    difference gives the variance (profile-free, one parameter at a time).
+    """
+    sigma = np.full(len(x), np.nan)
+    for i, p in enumerate(model.parameters):
+        h = 0.05 * (p.upper - p.lower)
+        lo, hi = max(p.lower, x[i] - h), min(p.upper, x[i] + h)
+        if hi - lo < 1e-12:
+            continue
+        xl, xh = x.copy(), x.copy()
+        xl[i], xh[i] = lo, hi
+        f0, fl, fh = base_value, model(xl), model(xh)
+        curvature = (fl - 2 * f0 + fh) / (0.5 * (hi - lo)) ** 2
+        if curvature > 0:
+            # f = RSS/N; chi2 rises by 1 (N_eff units) at 1 sigma: var = 2 f0 / (N_eff * curv)
+            sigma[i] = math.sqrt(2.0 * f0 / (n_eff * curvature))
+    return sigma
+
+
+def fit_candidate(model: EffectModel, held_out_runs=(), *, max_evaluations: int = 40):
+    """Fit ``model``'s effect parameters (BOBYQA) and score it on fitting and held-out runs."""
+    from scooter_drake.tuning.problem import TuningProblem
+    from scooter_drake.tuning.solvers import solve
+
+    start = time.perf_counter()
+    problem = TuningProblem(model.parameters, model)
+    result = solve(
+        problem,
+        method="bobyqa",
+        seed=0,
+        progress=False,
+        options={"max_evaluations": max_evaluations},
+    )
+    x = np.asarray(result.x, dtype=float)
+    fit = model.score_at(x)
+    held = model.score_at(x, held_out_runs) if held_out_runs else None
+    sigma = _uncertainty(model, x, fit.rss_w / fit.n, fit.n_eff)
+    return CandidateResult(
+        name="+".join(model.effect_names),
+        x=x,
+        names=model.parameters.names,
+        units=[p.unit for p in model.parameters],
+        fit=fit,
+        held_out=held,
+        evaluations=result.n_evaluations,
+        wall_time_s=time.perf_counter() - start,
+        uncertainty=sigma,
+    )
+
+
+def _fit_one(args):
+    model, held_out, max_evaluations = args
+    return fit_candidate(model, held_out, max_evaluations=max_evaluations)
+
+
+def refine_onsets(model: "EffectModel", runs, *, span_s: float = 0.015, step_s: float = 0.0005):
+    """Runs with their braking onset moved by the shift (within +/- ``span_s``) that best aligns
+    them with ``model``: the onset detector's +/-5 ms scatter would otherwise dominate the
+    residual of the sharp deck a_x transient and of a locking wheel at the onset.
+    """
+    frames = model.simulate(np.zeros(0), runs)
+    t_b_sim = model.base.maneuver.t_brake_s
+    refined = []
+    for run in runs:
+        best, best_shift = math.inf, 0.0
+        for shift in np.arange(-span_s, span_s + 1e-12, step_s):
+            trial = dataclasses.replace(run, t_brake_s=run.t_brake_s + shift)
+            s = score({run.run_id: frames[run.run_id]}, [trial], model.noise,
+                      t_b_sim, model.signals, model.pre_s, model.post_s)  # fmt: skip
+            if s.rss_w < best:
+                best, best_shift = s.rss_w, shift
+        refined.append(dataclasses.replace(run, t_brake_s=run.t_brake_s + best_shift))
+    return tuple(refined)
+
+
+def rank_candidates(
+    base: SimulationConfig,
+    fit_runs,
+    held_out_runs=(),
+    *,
+    candidates: Sequence[str] | None = None,
+    signals: Sequence[str] = DEFAULT_SIGNALS,
+    noise: NoiseFloor | None = None,
+    workers: int = 1,
+    max_evaluations: int = 40,
+    progress: bool = True,
+    match_speeds: bool = False,
+):
+    """Fit every candidate; returns (ranked table, base scores, candidate results).
+
+    ``match_speeds`` scales the model's motor cut-off per run so that its cruise speed is the
+    run's (for campaigns whose cruise speed scatters). It also hides a cruise-speed change that
+    an effect causes (drag lowers the cruise speed), so it is off by default.
+    """
+    from tqdm import tqdm
+
+    from scooter_drake.tuning.executors import make_executor
+
+    fit_runs, held_out_runs = tuple(fit_runs), tuple(held_out_runs)
+    all_runs = fit_runs + held_out_runs
+    signals = tuple(s for s in signals if all(s in r.data for r in all_runs))
+    noise = noise or NoiseFloor.from_runs(all_runs, signals)
+    candidates = list(candidates or sorted(registry()))
+    base_model = EffectModel(base, (), None, fit_runs, noise, signals)
+    if match_speeds:
+        base_model.match_speeds(all_runs)
+    fit_runs = refine_onsets(base_model, fit_runs)
+    if held_out_runs:
+        held_out_runs = refine_onsets(base_model, held_out_runs)
+    base_model.runs = fit_runs
+    base_fit = base_model.score_at(np.zeros(0))
+    base_held = base_model.score_at(np.zeros(0), held_out_runs) if held_out_runs else None
+    models = []
+    for name in candidates:
+        model = EffectModel(base, (name,), effect_parameters([name]), fit_runs, noise, signals)
+        model._speed_factor = dict(base_model._speed_factor)
+        if model.after_onset:  # the same cruise states as the base model
+            model._cruise = dict(base_model._cruise)
+        models.append(model.prepare(all_runs))
+    if progress:
+        print(f"cruise states ready for {len(models)} candidates", flush=True)
+    jobs = [(m, held_out_runs, max_evaluations) for m in models]
+    results = []
+    with make_executor(workers=workers) as executor:
+        bar = tqdm(total=len(jobs), desc="candidates", unit="effect", disable=not progress)
+        for _, result in executor.map_as_completed(_fit_one, jobs):
+            results.append(result)
+            bar.update()
+        bar.close()
+    table = candidate_table(results, base_fit, base_held)
+    return table, (base_fit, base_held), {r.name: r for r in results}
+
+
+def candidate_table(results, base_fit: ResidualScore, base_held: ResidualScore | None):
+    """Ranked table: error drop, BIC difference, held-out change, significance.
+
+    Each comparison (base vs candidate) counts the effective samples of the candidate's own
+    residual: under the hypothesis that the candidate is the true model its residual is the
+    noise, whose autocorrelation sets N_eff. (The base residual's autocorrelation is that of the
+    very structure the effect explains, and would make every effect look insignificant.)
+    """
+    rows = []
+    for r in results:
+        k = len(r.x)
+        n_eff = r.fit.n_eff
+        bic_base = base_fit.bic(0, n_eff)
+        bic = r.fit.bic(k, n_eff)
+        row = {
+            "effect": r.name,
+            "parameters": ", ".join(
+                f"{n.split('.', 1)[1]} = {v:.4g} +/- {s:.2g} {u}"
+                for n, v, s, u in zip(r.names, r.x, r.uncertainty, r.units, strict=True)
+            ),
+            "fit RSS_w/N": r.fit.rss_w / r.fit.n,
+            "fit error drop [%]": 100 * (1 - r.fit.rss_w / base_fit.rss_w),
+            "delta BIC": bic - bic_base,
+            "evaluations": r.evaluations,
+        }
+        if base_held is not None and r.held_out is not None:
+            row["held-out RSS_w/N"] = r.held_out.rss_w / r.held_out.n
+            row["held-out error drop [%]"] = 100 * (1 - r.held_out.rss_w / base_held.rss_w)
+        held_ok = row.get("held-out error drop [%]", 1.0) > 0.0
+        row["significant"] = bool(row["delta BIC"] < -BIC_THRESHOLD and held_ok)
+        rows.append(row)
+    table = pd.DataFrame(rows).sort_values("delta BIC").reset_index(drop=True)
+    table.index = table.index + 1
+    table.index.name = "rank"
+    return table

@@ -1,0 +1,279 @@
+"""Longitudinal tyre relaxation: the slip the force sees lags the kinematic slip.
+
+A tyre builds up its force by deforming its carcass over a rolled distance, the relaxation
+length sigma (Pacejka, Tire and Vehicle Dynamics, 2005, section 7.2, Eq. 7.12: the first-order
+model sigma d kappa'/dt + |V| kappa' = |V| kappa, F = F_ss(kappa', Fz)); for small tyres sigma
+is a few cm to 0.2 m. At V = 7 m/s and sigma = 0.1 m the time constant sigma / V is 14 ms: it
+softens the onset of braking and speeds the wheel's spin-down and lock.
+
+Slip lag, not force lag: lagging the force itself, dF/dt = (|V| / sigma) (F_ss - F), also lags
+the friction's dependence on the normal load, which a sliding tyre does not have; with the rear
+wheel locked at sigma = 0.2 m that self-excites the deck's pitch-bounce mode (brake hop: rear
+Fz swinging 0-560 N at 7 Hz for the whole stop, found while building this). The slip lag keeps
+Fz instantaneous and equals the force lag for small slip (F = C_kappa kappa').
+
+Why a tyre step of its own. The base tyre system (``systems/tyre.py``) is not to be edited, and
+an *explicit* lag outside it is unstable: the lag with the wheel's inertia is an oscillator of
+omega_n^2 = C_kappa r^2 / (sigma J) (about 500 rad/s at sigma = 0.05 m), and stepping lag and
+wheel explicitly is unstable at this step whenever dt C_kappa r^2 / J > |V| (45 m/s here), i.e.
+always. So this effect takes the wheels' step over: per wheel and plant step it solves the wheel
+spin with backward Euler exactly as ``tyre.solve_wheel_spin`` does (drive torque, Coulomb brake
+friction, tyre force all at the end of the step) with the lagged slip at the end of the step,
+kappa'_(k+1) = e kappa'_k + (1 - e) kappa_(k+1), e = exp(-h max(|V|, V_low) / sigma) (exact for a
+constant kappa over the step). That is the Magic Formula of an affine function of kappa, so the
+same solver runs on the formula with B scaled by 1 - e and the horizontal shift
+S_H' = (S_H + e kappa'_k) / (1 - e). It then applies, as spatial forces, the difference to what the
+base tyre system applies: (F - Fx_base) at the contact point on the tyre body, and
+(T_brake - T_brake_base) on the tyre body with its reaction on the deck (a brake torque acts
+between the two). The plant so sees exactly this relaxed tyre; Fz, the contact point and the
+radius are the base tyre's (Fz read from its ``tyre_forces``).
+
+V_low: below the tyre's low-speed regularisation speed (about 2.5 m/s) the time constant is
+held at sigma / V_low (MF-Tyre's transient model likewise damps the low-speed end); otherwise
+the lagged slip would freeze as the scooter stops.
+
+LIMITATION: the logged ``fx_*``, ``slip_*`` columns come from the base tyre system's
+``tyre_forces`` port, which still computes its own (now overridden) step: with this effect
+they are the force the tyre would have *without* relaxation at the current state, not the force
+applied. The applied values are this system's ``tyre_forces`` output (same layout; slip is the
+kinematic slip), stored as ``systems['tyre_relaxation']``; logging them in the DataFrame needs a
+framework hook (see the effect library report). Measured runs have no tyre-force channel, so the
+diagnosis' signals (a_x, wheel speeds, gyros) are right.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.multibody.math import SpatialForce
+from pydrake.multibody.plant import ExternallyAppliedSpatialForce
+from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
+
+from scooter_drake.config import resolve_model_path
+from scooter_drake.diagnosis.effects._plant import (
+    deck_indices,
+    spatial_force_list_value,
+    tyre_system,
+    wheel_geometries,
+)
+from scooter_drake.effects import Effect, EffectParameter, register
+from scooter_drake.systems.tyre import (
+    TYRE_FORCE_FIELDS,
+    MagicFormulaLongitudinal,
+    implicit_low_speed,
+    slip_ratio,
+    solve_wheel_spin,
+)
+
+_FX, _FZ, _BRAKE = (TYRE_FORCE_FIELDS.index(k) for k in ("fx_N", "fz_N", "brake_torque_Nm"))
+
+
+class _LaggedSlipTyre:
+    """The Magic Formula at the lagged slip (1 - e) kappa + e kappa'_k, written as the formula
+    of kappa with B scaled by 1 - e and S_H' = (S_H + e kappa'_k) / (1 - e), for the solver."""
+
+    def __init__(self, tyre: MagicFormulaLongitudinal, keep: float, lagged_slip: float):
+        self._tyre = tyre
+        self._new = 1.0 - keep
+        self._carried = keep * lagged_slip
+        self.VXLOW = tyre.VXLOW
+
+    def coefficients(self, fz):
+        b, c, d, e, e4, sh, sv = self._tyre.coefficients(fz)
+        return b * self._new, c, d, e, e4, (sh + self._carried) / self._new, sv
+
+    def peak_fx_bound(self, fz):
+        return self._tyre.peak_fx_bound(fz)
+
+
+def relaxation_factor(speed_mps: float, sigma_m: float, step_s: float, low_mps: float) -> float:
+    """e = exp(-h max(|V|, V_low) / sigma): the share of the old lagged slip kept over a step."""
+    return math.exp(-step_s * max(abs(speed_mps), low_mps) / sigma_m)
+
+
+class RelaxedTyres(LeafSystem):
+    """Relaxed longitudinal force and the wheels' implicit step; corrections to the base tyres.
+
+    Inputs: ``plant_state`` [q; v], ``wheel_torque_commands`` (powertrain), ``base_tyre_forces``
+    (the base tyre system's ``tyre_forces``). Discrete state: the lagged slip kappa' per wheel.
+    Outputs: ``spatial_forces`` (corrections, see the module docstring), ``tyre_forces``
+    (the applied fx, fz, slip, omega_abs, brake torque per wheel, TYRE_FORCE_FIELDS layout).
+    """
+
+    def __init__(self, *, tyre, wheels, deck, sigma_m, time_step, low_speed_mps, deck_body):
+        super().__init__()
+        self.set_name("tyre_relaxation")
+        self._tyre = tyre
+        self._wheels = tuple(wheels)
+        self._deck = deck
+        self._sigma = float(sigma_m)
+        self._h = float(time_step)
+        self._low = float(low_speed_mps)
+        self._deck_body = deck_body
+        n = len(self._wheels)
+        fields = len(TYRE_FORCE_FIELDS)
+        self._state_port = self.DeclareVectorInputPort(
+            "plant_state", deck.num_positions + deck.num_velocities
+        )
+        self._command_port = self.DeclareVectorInputPort("wheel_torque_commands", 2 * n)
+        self._base_port = self.DeclareVectorInputPort("base_tyre_forces", fields * n)
+        self._slip_state = self.DeclareDiscreteState(n)
+        # Per wheel: fx, fz, slip, omega_abs, brake, radius, base fx, base brake.
+        self._cache = self.DeclareCacheEntry(
+            "relaxed step",
+            ValueProducer(
+                allocate=lambda: AbstractValue.Make(np.zeros((n, 8))), calc=self._calc_step
+            ),
+            {self.all_sources_ticket()},
+        )
+        self.DeclarePeriodicDiscreteUpdateEvent(self._h, 0.0, self._update)
+        self.DeclareAbstractOutputPort(
+            "spatial_forces", spatial_force_list_value, self._calc_forces, {self._cache.ticket()}
+        )
+        self.DeclareVectorOutputPort(
+            "tyre_forces", fields * n, self._calc_tyre_forces, {self._cache.ticket()}
+        )
+
+    def _hub(self, state, wheel):
+        """(hub forward speed [m/s], rolling radius [m], pitch rate [rad/s]) from [q; v]."""
+        deck = self._deck
+        nq = deck.num_positions
+        pitch, pitch_rate = state[deck.pitch], state[nq + deck.pitch]
+        r_z = -math.sin(pitch) * wheel.hub_in_deck_x_m + math.cos(pitch) * wheel.hub_in_deck_z_m
+        radius = min(state[deck.z] + r_z, self._tyre.UNLOADED_RADIUS)
+        return state[nq + deck.x] + pitch_rate * r_z, radius, pitch_rate
+
+    def _calc_step(self, context, value):
+        state = self._state_port.Eval(context).tolist()
+        commands = self._command_port.Eval(context).tolist()
+        base = self._base_port.Eval(context).tolist()
+        lagged = context.get_discrete_state(self._slip_state).value()
+        nq = self._deck.num_positions
+        fields = len(TYRE_FORCE_FIELDS)
+        out = value.get_mutable_value()
+        for i, wheel in enumerate(self._wheels):
+            hub_vx, radius, pitch_rate = self._hub(state, wheel)
+            fz = base[fields * i + _FZ]
+            keep = relaxation_factor(hub_vx, self._sigma, self._h, self._low)
+            step = solve_wheel_spin(
+                _LaggedSlipTyre(self._tyre, keep, float(lagged[i])),
+                omega_rel=state[nq + wheel.index_spin],
+                pitch_rate=pitch_rate,
+                forward_speed=hub_vx,
+                fz=fz,
+                rolling_radius=radius,
+                lever_arm=radius,
+                spin_inertia=wheel.spin_inertia_kgm2,
+                time_step=self._h,
+                drive_torque=commands[2 * i],
+                brake_capacity=commands[2 * i + 1],
+                low_speed_mps=self._low,
+            )
+            fx = step.fx
+            if not math.isfinite(fx):
+                raise RuntimeError(
+                    f"{wheel.name} tyre relaxation: force diverged at t = "
+                    f"{context.get_time():.4f} s (fx = {fx} N, fz = {fz} N)"
+                )
+            out[i] = (
+                fx,
+                fz,
+                step.slip,
+                step.omega_rel_next + pitch_rate,
+                step.brake_torque,
+                radius,
+                base[fields * i + _FX],
+                base[fields * i + _BRAKE],
+            )
+
+    def _update(self, context, discrete_state):
+        """kappa'_(k+1) = e kappa'_k + (1 - e) kappa, kappa the kinematic slip of the plant
+        state this update sees. Drake (1.51) updates the MultibodyPlant first: during the
+        discrete update at t_k its state output already reads x_(k+1) (tests/test_effects.py
+        checks it on the rider's delay line), so kappa is the end-of-step slip, the one the
+        step's force was solved for (predicted there). Were the plant's state read at x_k, this
+        would be the start-of-step slip: first-order accurate, still stable (the force of each
+        step is solved implicitly in the output)."""
+        state = self._state_port.Eval(context).tolist()
+        lagged = context.get_discrete_state(self._slip_state).value()
+        nq = self._deck.num_positions
+        updated = np.empty(len(self._wheels))
+        for i, wheel in enumerate(self._wheels):
+            hub_vx, radius, pitch_rate = self._hub(state, wheel)
+            spin_speed = (state[nq + wheel.index_spin] + pitch_rate) * radius
+            kinematic = slip_ratio(spin_speed, hub_vx, self._low)
+            keep = relaxation_factor(hub_vx, self._sigma, self._h, self._low)
+            updated[i] = keep * float(lagged[i]) + (1.0 - keep) * kinematic
+        discrete_state.get_mutable_vector(self._slip_state).SetFromVector(updated)
+
+    def _calc_forces(self, context, output):
+        result = self._cache.Eval(context)
+        state = self._state_port.Eval(context)
+        pitch = state[self._deck.pitch]
+        forces = []
+        for i, wheel in enumerate(self._wheels):
+            fx, radius, base_fx = result[i, 0], result[i, 5], result[i, 6]
+            torque = result[i, 4] - result[i, 7]  # brake torque correction (+ forward)
+            angle = pitch + state[wheel.index_spin]
+            ca, sa = math.cos(angle), math.sin(angle)
+            on_tyre = ExternallyAppliedSpatialForce()
+            on_tyre.body_index = wheel.tyre_body_index
+            on_tyre.p_BoBq_B = np.array([sa * radius, 0.0, -ca * radius])  # contact point
+            on_tyre.F_Bq_W = SpatialForce(
+                np.array([0.0, torque, 0.0]), np.array([fx - base_fx, 0.0, 0.0])
+            )
+            on_deck = ExternallyAppliedSpatialForce()
+            on_deck.body_index = self._deck_body
+            on_deck.p_BoBq_B = np.zeros(3)
+            on_deck.F_Bq_W = SpatialForce(np.array([0.0, -torque, 0.0]), np.zeros(3))
+            forces += [on_tyre, on_deck]
+        output.set_value(forces)
+
+    def _calc_tyre_forces(self, context, output: BasicVector):
+        output.SetFromVector(self._cache.Eval(context)[:, :5].ravel())
+
+
+def low_speed_mps(plant, tyre, config) -> float:
+    """The base tyre system's regularisation speed (as ``diagram._add_tyres`` computes it)."""
+    context = plant.CreateDefaultContext()
+    index = plant.GetJointByName("deck_x").velocity_start()
+    forward_mass = 1.0 / np.linalg.inv(plant.CalcMassMatrix(context))[index, index]
+    weight = plant.CalcTotalMass(context) * config.gravity_mps2
+    stiffness_sum = 2 * tyre.slip_stiffness(weight / 2)
+    return implicit_low_speed(tyre.VXLOW, stiffness_sum, forward_mass, config.numerics.time_step_s)
+
+
+@register
+class TyreRelaxation(Effect):
+    name = "tyre_relaxation"
+    description = "longitudinal tyre relaxation: the road force lags the slip over a rolled length"
+    parameters = (EffectParameter("sigma_m", "m", 0.0, 0.3, 0.0, "longitudinal relaxation length"),)
+    signals = ("ax_deck_mps2", "omega_front_radps", "omega_rear_radps", "pitch_deck_rad")
+
+    def spatial_forces(self, builder, plant, systems, values, config):
+        if values["sigma_m"] == 0.0:
+            return []
+        tyre = MagicFormulaLongitudinal.from_tir(resolve_model_path(config.model.tyre_file))
+        system = builder.AddSystem(
+            RelaxedTyres(
+                tyre=tyre,
+                wheels=wheel_geometries(plant),
+                deck=deck_indices(plant),
+                sigma_m=values["sigma_m"],
+                time_step=config.numerics.time_step_s,
+                low_speed_mps=low_speed_mps(plant, tyre, config),
+                deck_body=plant.GetBodyByName("deck").index(),
+            )
+        )
+        builder.Connect(plant.get_state_output_port(), system.GetInputPort("plant_state"))
+        builder.Connect(
+            systems["powertrain"].get_output_port(), system.GetInputPort("wheel_torque_commands")
+        )
+        builder.Connect(
+            tyre_system(builder, systems).GetOutputPort("tyre_forces"),
+            system.GetInputPort("base_tyre_forces"),
+        )
+        systems[self.name] = system
+        return [system.GetOutputPort("spatial_forces")]
