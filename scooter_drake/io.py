@@ -44,3 +44,22 @@ def write_frame(frame: pd.DataFrame, path: str | Path) -> Path:
             f"{path}: output must end in .csv or .parquet, not {suffix or 'nothing'!r}"
         )
     return path
+
+
+def content_addressed_file(directory: str | Path, stem: str, suffix: str, text: str) -> Path:
+    """``directory/<stem>-<hash><suffix>`` holding ``text``: written atomically once, then reused.
+
+    Derived model files (a scaled tyre, a scaled rider) get a name from their content, so equal
+    content gives the same file from any process and a file never changes once written.
+    """
+    import hashlib
+
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    digest = hashlib.sha256(text.encode()).hexdigest()[:16]
+    target = directory / f"{stem}-{digest}{suffix}"
+    if target.is_file() and target.read_text() == text:
+        return target
+    with atomic_write(target) as handle:
+        handle.write(text)
+    return target

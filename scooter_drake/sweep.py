@@ -81,6 +81,7 @@ import pandas as pd
 import yaml
 
 from scooter_drake.config import SimulationConfig, dump_config, resolve_model_path, validate
+from scooter_drake.io import content_addressed_file
 
 __all__ = [
     "ALIASES",
@@ -499,21 +500,8 @@ def scaled_rider_sdf(source: str | Path, mass_kg: float) -> Path:
         "centre of mass and radii of gyration) by scooter_drake.sweep -->\n"
         f"{body}\n"
     )
-    digest = hashlib.sha256(text.encode()).hexdigest()[:16]
-    directory = _rider_cache()
-    directory.mkdir(parents=True, exist_ok=True)
-    target = directory / f"{source.stem.split('-mass-')[0]}-mass-{digest}.sdf"
-    if target.is_file() and target.read_text() == text:
-        return target
-    handle, temporary = tempfile.mkstemp(dir=directory, prefix=".tmp-", suffix=".sdf")
-    try:
-        with os.fdopen(handle, "w") as stream:
-            stream.write(text)
-        os.replace(temporary, target)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
-    return target
+    stem = f"{source.stem.split('-mass-')[0]}-mass"
+    return content_addressed_file(_rider_cache(), stem, ".sdf", text)
 
 
 def _set_effect(config: SimulationConfig, path: str, value: float) -> SimulationConfig:

@@ -18,14 +18,13 @@ gives the same file (the level is not applied twice).
 from __future__ import annotations
 
 import dataclasses
-import hashlib
-import os
 import re
 import tempfile
 from pathlib import Path
 
 from scooter_drake.config import resolve_model_path
 from scooter_drake.effects import Effect, EffectParameter, register
+from scooter_drake.io import content_addressed_file
 
 CACHE_SUBDIR = ("scooter_drake", "tyres")
 _MARKER = "! scooter_drake road_friction: base LMUX = "
@@ -58,22 +57,8 @@ def scaled_tyre_text(text: str, level: float) -> str:
 def write_scaled_tyre(source: Path, level: float) -> Path:
     """Write (or reuse) the scaled tyre file for ``source`` at ``level``; returns its path."""
     text = scaled_tyre_text(source.read_text(), level)
-    digest = hashlib.sha256(text.encode()).hexdigest()[:16]
     stem = source.stem.split("-lmux-")[0]
-    directory = cache_directory()
-    directory.mkdir(parents=True, exist_ok=True)
-    target = directory / f"{stem}-lmux-{digest}.tir"
-    if target.is_file() and target.read_text() == text:
-        return target
-    handle, temporary = tempfile.mkstemp(dir=directory, prefix=".tmp-", suffix=".tir")
-    try:
-        with os.fdopen(handle, "w") as stream:
-            stream.write(text)
-        os.replace(temporary, target)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
-    return target
+    return content_addressed_file(cache_directory(), f"{stem}-lmux", ".tir", text)
 
 
 @register
