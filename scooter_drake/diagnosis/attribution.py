@@ -405,11 +405,11 @@ def rank_candidates(
     base_fit = base_model.score_at(np.zeros(0))
     base_held = base_model.score_at(np.zeros(0), held_out_runs) if held_out_runs else None
     models = []
+    shared = base_model._cruise  # cruise states depend on the run and the lead only: share them
     for name in candidates:
         model = EffectModel(base, (name,), effect_parameters([name]), fit_runs, noise, signals)
         model._speed_factor = dict(base_model._speed_factor)
-        if model.after_onset:  # the same cruise states as the base model
-            model._cruise = dict(base_model._cruise)
+        model._cruise = shared
         models.append(model.prepare(all_runs))
     if progress:
         print(f"cruise states ready for {len(models)} candidates", flush=True)
