@@ -54,6 +54,27 @@ TUNED_RIDER_DOFS = (
     "shoulder_rotation",
 )
 
+# Every rider DoF, side-less (sdf/rider.sdf joints without the right_/left_ prefix).
+RIDER_DOFS = (
+    "neck_flexion",
+    "neck_lateral_flexion",
+    "neck_rotation",
+    "hip_flexion",
+    "hip_abduction",
+    "hip_rotation",
+    "knee_flexion",
+    "ankle_flexion",
+    "ankle_abduction",
+    "ankle_rotation",
+    "shoulder_flexion",
+    "shoulder_abduction",
+    "shoulder_rotation",
+    "elbow_flexion",
+    "elbow_rotation",
+    "wrist_deviation",
+    "wrist_flexion",
+)
+
 
 def default_rider_gains() -> dict[str, list[float]]:
     """Table 6 gains [kp N m/rad, kd N m s/rad] of the tuned DoFs (sdf/rider_params.yaml)."""
@@ -92,6 +113,14 @@ class ModelConfig:
     rider_arm_extra_stiffness_Nm_per_rad: float = 250.0  # every shoulder, elbow and wrist DoF
     # Damping added with the extra stiffness, as a time scale: d_extra = k_extra * this [s].
     rider_extra_damping_s: float = 0.015
+    # Per-DoF overrides of the two group values above, both sides alike: {dof: k_extra}, dof a
+    # side-less rider DoF name (RIDER_DOFS, e.g. "hip_flexion"); the value replaces the group's
+    # extra stiffness on that DoF (any DoF, also one outside the groups). Empty = group values.
+    rider_extra_stiffness_by_joint_Nm_per_rad: dict[str, float] = dataclasses.field(
+        default_factory=dict
+    )
+    # Per-DoF overrides of rider_extra_damping_s: {dof: time scale [s]}; empty = the one value.
+    rider_extra_damping_by_joint_s: dict[str, float] = dataclasses.field(default_factory=dict)
     # PD gains of the DoFs the paper tunes, both sides: {dof: [kp N m/rad, kd N m s/rad]};
     # default Table 6. These are the tuning's decision variables (paths
     # model.rider_gains.<dof>.0 for kp and .1 for kd); the extra stiffness above adds to them.
@@ -111,6 +140,20 @@ class ModelConfig:
                 )
             if len(pair) != 2 or not all(math.isfinite(v) and v >= 0 for v in pair):
                 raise ValueError(f"model rider_gains.{dof} = {pair!r}: expected [kp >= 0, kd >= 0]")
+        for field, mapping in (
+            (
+                "rider_extra_stiffness_by_joint_Nm_per_rad",
+                self.rider_extra_stiffness_by_joint_Nm_per_rad,
+            ),
+            ("rider_extra_damping_by_joint_s", self.rider_extra_damping_by_joint_s),
+        ):
+            for dof, value in mapping.items():
+                if dof not in RIDER_DOFS:
+                    raise ValueError(
+                        f"model {field}: unknown DoF {dof!r}; expected one of {RIDER_DOFS}"
+                    )
+                if not (math.isfinite(value) and value >= 0):
+                    raise ValueError(f"model {field}.{dof} = {value!r}: expected a value >= 0")
         if self.rider_pd not in ("implicit", "explicit"):
             raise ValueError(
                 f"model rider_pd = {self.rider_pd!r}: expected 'implicit' or 'explicit'"

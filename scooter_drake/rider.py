@@ -272,7 +272,10 @@ def add_anatomical_rider(plant: MultibodyPlant, parser, config, scooter) -> Ride
         if dof in config.model.rider_gains:  # Table 6 DoFs: the config's (tunable) gains
             kp, kd = config.model.rider_gains[dof]
         k_extra = extra.get(name, 0.0)
-        gains[name] = (kp + k_extra, kd + k_extra * config.model.rider_extra_damping_s)
+        damping_s = config.model.rider_extra_damping_by_joint_s.get(
+            dof, config.model.rider_extra_damping_s
+        )
+        gains[name] = (kp + k_extra, kd + k_extra * damping_s)
     pd_mode = config.model.rider_pd
     if pd_mode == "implicit":
         # (GetJointActuatorIndices(instance) is empty before Finalize: scan all actuators)
@@ -299,9 +302,13 @@ def add_anatomical_rider(plant: MultibodyPlant, parser, config, scooter) -> Ride
 def extra_stiffness(config, q0) -> dict:
     """Extra posture stiffness per joint [N m/rad]: config.model.rider_extra_stiffness_Nm_per_rad
     on the sagittal DoFs of ankles, knees, hips, rider_arm_extra_stiffness_Nm_per_rad on every
-    shoulder, elbow and wrist DoF (0, 0 = the paper's gains only)."""
+    shoulder, elbow and wrist DoF (0, 0 = the paper's gains only); an entry of
+    rider_extra_stiffness_by_joint_Nm_per_rad (side-less DoF name) replaces the group value on
+    that DoF, both sides. The damping added with it is k_extra x the DoF's damping time
+    (rider_extra_damping_by_joint_s, else rider_extra_damping_s)."""
     legs = config.model.rider_extra_stiffness_Nm_per_rad
     arms = config.model.rider_arm_extra_stiffness_Nm_per_rad
+    by_joint = config.model.rider_extra_stiffness_by_joint_Nm_per_rad
     out = {}
     for name in q0:
         if legs > 0 and any(
@@ -310,6 +317,12 @@ def extra_stiffness(config, q0) -> dict:
             out[name] = legs
         if arms > 0 and any(s in name for s in ("shoulder", "elbow", "wrist")):
             out[name] = arms
+        dof = name.removeprefix("right_").removeprefix("left_")
+        if dof in by_joint:
+            if by_joint[dof] > 0:
+                out[name] = float(by_joint[dof])
+            else:
+                out.pop(name, None)
     return out
 
 
