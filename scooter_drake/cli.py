@@ -113,6 +113,15 @@ def build_parser() -> argparse.ArgumentParser:
     diagnose.add_argument("--fit-levels", nargs="+", default=["heavy"], help="levels fitted on")
     diagnose.add_argument("--candidates", nargs="+", help="effects to try (default: all)")
     diagnose.add_argument("--workers", type=int, default=2, help="parallel processes")
+    diagnose.add_argument(
+        "--max-effects", type=int, default=2, help="forward-selection steps (effects to add)"
+    )
+    diagnose.add_argument(
+        "--onset",
+        choices=["auto", "metadata", "detect"],
+        default="auto",
+        help="braking onsets: metadata t_brake_s (a lever switch), detected, or auto",
+    )
     diagnose.add_argument("--overwrite", action="store_true", help="replace an existing report")
     validate = sub.add_parser("validate", help="validation report of a model on a data set")
     validate.add_argument("dataset", type=Path, help="data set folder")
@@ -227,12 +236,14 @@ def _diagnose(args) -> int:
             fit_levels=tuple(args.fit_levels),
             candidates=args.candidates,
             workers=args.workers,
+            max_effects=args.max_effects,
+            onset=args.onset,
             overwrite=args.overwrite,
         )
     except (OSError, ValueError, RunFormatError) as err:
         print(f"scooter-drake diagnose: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    found = result.chosen or "nothing significant"
+    found = " + ".join(result.chosen) or "nothing significant"
     print(f"wrote {args.out}/report.md in {result.wall_time_s:.0f} s; missing effect: {found}")
     return 0
 

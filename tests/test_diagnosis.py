@@ -1,8 +1,17 @@
 """Closing the loop on data whose truth is known: lumped-rider rig data, vehicle signals.
 
-The rig's truth has an effect the fitting model does not declare (aerodynamic drag), or none
-(null control). The sensors add noise; their biases and the run-to-run variation of the lever
-and of the cruise speed are off, so the residual of the right model is the sensor noise.
+The rig's truth has an effect the fitting model does not declare (at a realistic size), a pair
+of them, or none (null control). The sensors add noise; their biases and the run-to-run
+variation of the lever and of the cruise speed are off, so the residual of the right model is
+the sensor noise. The runs' metadata give the lever onset (a brake-lever switch), which makes a
+brake dead time observable (with detected onsets it is absorbed in the alignment).
+
+Every case offers the diagnosis the same five candidates, among them the ones an injected
+effect is most easily confused with (drag, rolling resistance and grade all slow the scooter;
+friction and brake lag both change the onset). The expected values are the injected ones.
+Four single-effect cases run only with ``-m slow`` (one to two minutes each); their figures
+are in the README. The default pair (brake lag on a wet road) is offered three candidates to
+keep the default run short; the drag + brake pair is offered all five (``-m slow``).
 """
 
 import dataclasses
@@ -19,8 +28,17 @@ from scooter_drake.runs.sensors import (
     opal_gyroscope,
 )
 
-INJECTED_CDA_M2 = 0.6
-CANDIDATES = ["aero_drag", "brake_actuation", "road_friction"]
+CANDIDATES = ["aero_drag", "rolling_resistance", "road_grade", "brake_actuation", "road_friction"]
+DRAG = {"aero_drag": {"cda_m2": 0.6}}  # standing rider + scooter: C_d A 0.5-0.7 m^2
+BRAKE = {"brake_actuation": {"dead_time_s": 0.04, "time_constant_s": 0.08}}  # cable + caliper
+CASES = {
+    "drag": DRAG,
+    "brake": BRAKE,
+    "rolling": {"rolling_resistance": {"crr": 0.015}},  # small solid tyres: 0.01-0.02
+    "grade": {"road_grade": {"grade_rad": 0.02}},  # a 2 % slope
+    "friction": {"road_friction": {"level": 0.7}},  # a wet road (WET below)
+}
+SLOW = ("brake", "rolling", "grade", "friction")  # the pair test finds the brake lag too
 
 
 def short():
@@ -43,46 +61,107 @@ def controlled_rig(truth, folder):
     return folder
 
 
-@pytest.fixture(scope="module")
-def drag_diagnosis(tmp_path_factory):
+def run_case(tmp_path_factory, effects, candidates=CANDIDATES, **kwargs):
     truth = short()
-    truth.effects = {"aero_drag": {"cda_m2": INJECTED_CDA_M2}}
-    data = controlled_rig(truth, tmp_path_factory.mktemp("drag_data"))
-    out = tmp_path_factory.mktemp("drag_report")
-    return diagnose(data, out, model=short(), candidates=CANDIDATES, workers=2, progress=False), out
+    truth.effects = effects
+    data = controlled_rig(truth, tmp_path_factory.mktemp("data"))
+    out = tmp_path_factory.mktemp("report")
+    kwargs.setdefault("workers", 2)
+    kwargs.setdefault("max_effects", 1)  # one forward step (the pair test takes two)
+    result = diagnose(data, out, model=short(), candidates=candidates, progress=False, **kwargs)
+    return result, out
 
 
-def test_injected_drag_is_ranked_first_and_sized(drag_diagnosis):
-    diagnosis, _ = drag_diagnosis
+_cache = {}
+
+
+@pytest.fixture(scope="module")
+def case(tmp_path_factory):
+    def get(name):
+        if name not in _cache:
+            _cache[name] = run_case(tmp_path_factory, CASES[name])
+        return _cache[name]
+
+    return get
+
+
+def _check_found(diagnosis, effects):
+    for name, values in effects.items():
+        assert name in diagnosis.chosen, diagnosis.table.to_string()
+        for parameter, injected in values.items():
+            fitted = diagnosis.augmented.effects[name][parameter]
+            assert fitted == pytest.approx(injected, rel=0.20), (name, parameter, fitted)
+
+
+@pytest.mark.parametrize(
+    "name", [pytest.param(n, marks=pytest.mark.slow) if n in SLOW else n for n in CASES]
+)
+def test_injected_effect_is_ranked_first_sized_and_improves(case, name):
+    diagnosis, _ = case(name)
     top = diagnosis.table.iloc[0]
-    assert top["effect"] == "aero_drag" and diagnosis.chosen == "aero_drag"
-    fitted = diagnosis.augmented.effects["aero_drag"]["cda_m2"]
-    assert fitted == pytest.approx(INJECTED_CDA_M2, rel=0.20)
+    (injected,) = CASES[name]
+    assert top["effect"] == injected and diagnosis.chosen == (injected,), diagnosis.table
+    _check_found(diagnosis, CASES[name])
     assert top["fit error drop [%]"] >= 50.0
     assert top["held-out error drop [%]"] > 0.0
+    # the paper's Eq. 4-9 totals on the held-out levels improve too (on the fitting level both
+    # are near the noise floor, where peak times scatter: not compared)
+    before = diagnosis.before["totals"].set_index("level")["total_eps"]
+    after = diagnosis.after["totals"].set_index("level")["total_eps"]
+    assert after["medium"] + after["light"] < before["medium"] + before["light"]
 
 
-def test_report_files_and_augmented_model(drag_diagnosis):
+WET = {"road_friction": {"level": 0.7}}
+
+
+@pytest.mark.parametrize(
+    ("effects", "candidates"),
+    [
+        # brake lag on a wet road: both act after the onset, a cheap pair for the default run
+        pytest.param({**BRAKE, **WET}, ["aero_drag", "brake_actuation", "road_friction"],
+                     id="brake+friction"),
+        pytest.param({**DRAG, **BRAKE}, CANDIDATES, id="drag+brake", marks=pytest.mark.slow),
+    ],
+)  # fmt: skip
+def test_pair_of_effects_both_found(tmp_path_factory, effects, candidates):
+    diagnosis, out = run_case(tmp_path_factory, effects, candidates=candidates, max_effects=2)
+    assert set(diagnosis.chosen) == set(effects), diagnosis.tables
+    _check_found(diagnosis, effects)
+    assert diagnosis.joint is not None  # refitted together
+    assert diagnosis.deletion.significant.all()
+    assert "Step 2" in (out / "report.md").read_text()
+
+
+def test_report_files_and_augmented_model(case):
     from scooter_drake.config import load_config
 
-    diagnosis, out = drag_diagnosis
+    diagnosis, out = case("drag")
     text = (out / "report.md").read_text()
     assert "aero_drag" in text and "Chosen" in text
     augmented = load_config(out / "augmented.yaml")  # loadable by simulate / tune / validate
     assert augmented.effects["aero_drag"]["cda_m2"] == pytest.approx(
         diagnosis.augmented.effects["aero_drag"]["cda_m2"]
     )
-    errors = diagnosis.after["totals"].set_index("level")["total_eps"]
-    before = diagnosis.before["totals"].set_index("level")["total_eps"]
-    assert errors.sum() <= before.sum()
     assert (out / "residuals_before_after.png").stat().st_size > 0
+    assert (out / "residual_laws.csv").stat().st_size > 0
 
 
-def test_null_control_reports_nothing_significant(tmp_path):
-    data = controlled_rig(short(), tmp_path / "null_data")
-    diagnosis = diagnose(
-        data, tmp_path / "null_report", model=short(), candidates=CANDIDATES, workers=2,
-        progress=False,
-    )  # fmt: skip
+def test_null_control_reports_nothing_significant(tmp_path_factory):
+    diagnosis, _ = run_case(tmp_path_factory, {})
     assert not diagnosis.table.significant.any(), diagnosis.table.to_string()
-    assert diagnosis.chosen is None
+    assert diagnosis.chosen == ()
+    # nor does the data-driven path find a law in any residual
+    assert diagnosis.laws and not any(law.significant for law in diagnosis.laws)
+
+
+def test_effect_left_out_of_the_library_shows_its_form(tmp_path_factory):
+    """Drag injected, aero_drag not offered: the residual force must follow -c v^2 with
+    c = rho C_d A / 2 = 1.2 * 0.6 / 2 = 0.36 N/(m/s)^2 (the model's speed is used, so within
+    20 %)."""
+    diagnosis, out = run_case(
+        tmp_path_factory, DRAG, candidates=["brake_actuation", "road_friction"], max_effects=1
+    )
+    (force,) = [law for law in diagnosis.laws if law.unit == "N"]
+    assert force.significant and force.terms in (("v^2",), ("v|v|",)), force.describe()
+    assert -force.coef[force.terms[0]] == pytest.approx(0.5 * 1.2 * 0.6, rel=0.20)
+    assert "behaves like -" in (out / "report.md").read_text()

@@ -244,3 +244,70 @@ def test_describe_residuals_one_call(sim):
     assert rows.loc["F_res", "terms"] == "v^2"
     assert rows.loc["F_res", "description"].startswith("the F_res behaves like -0.4 * v^2")
     assert rows.loc["gyro_trunk_y_radps residual", "terms"] == "pitch_rate"
+
+
+# --------------------------------------------------------------------------------------------
+# pooled braking-phase law (best subset, leave-one-run-out)
+# --------------------------------------------------------------------------------------------
+MASS_KG = 90.0
+
+
+def braking_runs(force, seed=5, noise_mps2=0.05):
+    """Three runs braking at 3, 2 and 0.8 m/s^2 from 7 m/s, the measured a_x holding an extra
+    force ``force(v)`` [N] on a mass of 90 kg, plus white noise; the simulation lacks it."""
+    from types import SimpleNamespace
+
+    rng = np.random.default_rng(seed)
+    runs, frames = [], {}
+    for i, (level, decel) in enumerate(((1.0, 3.0), (0.5, 2.0), (0.2, 0.8))):
+        t = np.arange(0.0, 4.0, 1 / FS)
+        tb = t - 1.0
+        v = np.where(tb < 0, 7.0, np.maximum(0.0, 7.0 - decel * tb))
+        braking = (tb >= 0).astype(float)
+        ax = -decel * braking * (v > 0)
+        sim = pd.DataFrame(
+            {
+                "time_s": t,
+                "brake": level * braking,
+                "speed_mps": v,
+                "ax_deck_mps2": ax,
+                "pitch_deck_rad": 0.01 * braking * np.exp(-2 * np.maximum(tb, 0)),
+                "slip_front": -0.05 * braking * (v > 0),
+                "slip_rear": -0.04 * braking * (v > 0),
+                "fz_front_N": 450 + 100 * decel * braking,
+                "fz_rear_N": 450 - 100 * decel * braking,
+            }
+        )
+        measured = ax + force(v) / MASS_KG * (v > 0) + noise_mps2 * rng.standard_normal(len(t))
+        data = pd.DataFrame({"time_s": t, "ax_deck_mps2": measured})
+        run_id = f"run{i}"
+        runs.append(SimpleNamespace(run_id=run_id, data=data, t_brake_s=1.0, braking_level=level))
+        frames[run_id] = sim
+    return runs, frames
+
+
+def law_of(force, **kwargs):
+    from scooter_drake.diagnosis.sindy import braking_residual_law
+
+    runs, frames = braking_runs(force, **kwargs)
+    return braking_residual_law(runs, frames, 1.0, scale=MASS_KG, target="F_res", unit="N")
+
+
+def test_pooled_law_finds_a_quadratic_drag_force():
+    law = law_of(lambda v: -0.36 * v**2)  # rho C_d A / 2 with C_d A = 0.6 m^2
+    assert law.significant and law.terms == ("v^2",), law.describe()
+    assert law.coef["v^2"] == pytest.approx(-0.36, rel=0.05)
+    # the drag area it implies: C_d A = -2 c / rho, within 5 % of the injected 0.6 m^2 as c is
+    assert f"a drag-like force, C_d A = {-2 * law.coef['v^2'] / 1.2:.3g} m^2" in law.describe()
+
+
+def test_pooled_law_finds_a_constant_force():
+    law = law_of(lambda v: np.full_like(v, -15.0))  # a 1.7 % slope for 90 kg
+    assert law.significant and law.terms == ("1",), law.describe()
+    assert law.coef["1"] == pytest.approx(-15.0, rel=0.05)
+
+
+def test_pooled_law_reports_nothing_in_white_noise():
+    law = law_of(lambda v: np.zeros_like(v))
+    assert not law.significant, law.describe()
+    assert "no term explains" in law.describe()

@@ -17,8 +17,17 @@ Score: the drop in RSS_w, and the Bayesian information criterion
 autocorrelation rho (Bartlett; the residual of a model error is far from white, and counting
 every 5 ms sample as independent would make any tiny improvement "significant"). A candidate is
 significant when its BIC is lower than the base model's by more than ``BIC_THRESHOLD`` (10:
-"very strong" evidence, Kass & Raftery, J Am Stat Assoc 90 (1995) 773-795) and it also lowers
-the held-out error, so that an effect that only soaks up the fitting runs' noise is not chosen.
+"very strong" evidence, Kass & Raftery, J Am Stat Assoc 90 (1995) 773-795) *and*, with its
+parameters frozen at the values fitted on the fitting runs, it lowers the held-out error by a
+likelihood ratio ``N_eff,held ln(RSS_held / RSS_held,base) < -HELD_OUT_THRESHOLD`` (2: "positive"
+evidence on data the fit never saw, nothing fitted there so no penalty). An effect that only soaks
+up the fitting runs' noise passes the first test by chance at most and the second not at all.
+
+Onsets. The runs are aligned at their braking onset. When every run's metadata gives the lever
+onset (``t_brake_s``, e.g. from a brake-lever switch) it is used as measured; otherwise the onset
+is detected from the signals and then refined by a shift of at most +/-15 ms that best aligns
+the base model (:func:`refine_onsets`). A brake dead time is then indistinguishable from the
+onset and is absorbed in the alignment: it is observable only with a measured lever onset.
 
 Cost of an evaluation. An effect that acts only after the onset (brake actuation, sensors,
 reflex delay, tyre relaxation, friction) restarts each evaluation from the model's cruise state
@@ -43,6 +52,8 @@ from scooter_drake.tuning.objective import PreparedRun, with_braking_level
 from scooter_drake.tuning.parameters import Parameter, ParameterSet
 
 BIC_THRESHOLD = 10.0
+HELD_OUT_THRESHOLD = 2.0
+ENTRY_DROP_PERCENT = 50.0
 DEFAULT_SIGNALS = (
     "ax_deck_mps2",
     "omega_front_radps",
@@ -162,7 +173,7 @@ class EffectModel:
     settle_s: float = 3.0
 
     def __post_init__(self):
-        self._cruise = {}  # (run_id, lead) -> SavedState (picklable: sent to the workers)
+        self._cruise = {}  # (speed factor, lead) -> SavedState (picklable: sent to the workers)
         self._speed_factor = {}  # run_id -> measured / model cruise wheel speed
 
     @property
@@ -211,7 +222,8 @@ class EffectModel:
         from scooter_drake.simulate import cruise_state
 
         lead = 0.1 if self.after_onset else self.settle_s
-        key = (run.run_id, lead)
+        # the braking level does not act before the onset: runs that cruise alike share a state
+        key = (self._speed_factor.get(run.run_id, 1.0), lead)
         if key not in self._cruise:
             self._cruise[key] = cruise_state(self._run_config(self.base, run), lead_s=lead)
         return self._cruise[key]
@@ -379,12 +391,14 @@ def rank_candidates(
     max_evaluations: int = 40,
     progress: bool = True,
     match_speeds: bool = False,
+    refine: bool = True,
 ):
     """Fit every candidate; returns (ranked table, base scores, candidate results).
 
     ``match_speeds`` scales the model's motor cut-off per run so that its cruise speed is the
     run's (for campaigns whose cruise speed scatters). It also hides a cruise-speed change that
-    an effect causes (drag lowers the cruise speed), so it is off by default.
+    an effect causes (drag lowers the cruise speed), so it is off by default. ``refine`` aligns
+    detected onsets on the base model (:func:`refine_onsets`); off when the onsets are measured.
     """
     from tqdm import tqdm
 
@@ -398,9 +412,10 @@ def rank_candidates(
     base_model = EffectModel(base, (), None, fit_runs, noise, signals)
     if match_speeds:
         base_model.match_speeds(all_runs)
-    fit_runs = refine_onsets(base_model, fit_runs)
-    if held_out_runs:
-        held_out_runs = refine_onsets(base_model, held_out_runs)
+    if refine:  # detected onsets: align them on the base model (see the module docstring)
+        fit_runs = refine_onsets(base_model, fit_runs)
+        if held_out_runs:
+            held_out_runs = refine_onsets(base_model, held_out_runs)
     base_model.runs = fit_runs
     base_fit = base_model.score_at(np.zeros(0))
     base_held = base_model.score_at(np.zeros(0), held_out_runs) if held_out_runs else None
@@ -453,10 +468,67 @@ def candidate_table(results, base_fit: ResidualScore, base_held: ResidualScore |
         if base_held is not None and r.held_out is not None:
             row["held-out RSS_w/N"] = r.held_out.rss_w / r.held_out.n
             row["held-out error drop [%]"] = 100 * (1 - r.held_out.rss_w / base_held.rss_w)
-        held_ok = row.get("held-out error drop [%]", 1.0) > 0.0
+        held_ok = True
+        if base_held is not None and r.held_out is not None:
+            # nothing is fitted on the held-out runs: the log-likelihood ratio, no penalty
+            row["held-out delta"] = r.held_out.n_eff * math.log(r.held_out.rss_w / base_held.rss_w)
+            held_ok = row["held-out delta"] < -HELD_OUT_THRESHOLD
         row["significant"] = bool(row["delta BIC"] < -BIC_THRESHOLD and held_ok)
+        # forward selection lets a candidate in that explains most of the residual even when
+        # another missing effect's structure in its residual weakens its evidence; whether it
+        # stays is decided by the deletion test of the final model (:func:`deletion_tests`)
+        row["enters"] = bool(
+            row["significant"]
+            or (row["delta BIC"] < 0.0 and row["fit error drop [%]"] >= ENTRY_DROP_PERCENT)
+        )
         rows.append(row)
     table = pd.DataFrame(rows).sort_values("delta BIC").reset_index(drop=True)
     table.index = table.index + 1
     table.index.name = "rank"
     return table
+
+
+def deletion_tests(
+    base: SimulationConfig, joint: CandidateResult, fit_runs, held_out_runs, noise, signals,
+    base_scores,
+) -> pd.DataFrame:  # fmt: skip
+    """Does each effect of a fitted multi-effect model earn its place? One row per effect.
+
+    The final model (every chosen effect at its jointly fitted values) is compared with the
+    same model without that effect (its parameters at their neutral values, the others
+    frozen): ``delta BIC`` with the final model's effective sample count, and the held-out
+    log-likelihood ratio. An effect stays when both pass the thresholds of
+    :func:`candidate_table` (``significant``).
+    """
+    names = joint.name.split("+")
+    fit_runs, held_out_runs = tuple(fit_runs), tuple(held_out_runs)
+    n_eff = joint.fit.n_eff
+    k_all = len(joint.x)
+    rows = []
+    for name in names:
+        others = [n for n in names if n != name]
+        if others:
+            keep = [i for i, p in enumerate(joint.names) if not p.startswith(name + ".")]
+            model = EffectModel(base, tuple(others), effect_parameters(others), fit_runs,
+                                noise, tuple(signals))  # fmt: skip
+            x = joint.x[keep]
+            without_fit = model.score_at(x)
+            without_held = model.score_at(x, held_out_runs) if held_out_runs else None
+            k = len(keep)
+        else:
+            without_fit, without_held = base_scores
+            k = 0
+        row = {
+            "effect": name,
+            "delta BIC": joint.fit.bic(k_all, n_eff) - without_fit.bic(k, n_eff),
+            "fit error drop [%]": 100 * (1 - joint.fit.rss_w / without_fit.rss_w),
+        }
+        held_ok = True
+        if without_held is not None and joint.held_out is not None:
+            row["held-out delta"] = joint.held_out.n_eff * math.log(
+                joint.held_out.rss_w / without_held.rss_w
+            )
+            held_ok = row["held-out delta"] < -HELD_OUT_THRESHOLD
+        row["significant"] = bool(row["delta BIC"] < -BIC_THRESHOLD and held_ok)
+        rows.append(row)
+    return pd.DataFrame(rows)

@@ -31,12 +31,19 @@ import pandas as pd  # noqa: E402
 from scooter_drake.config import SimulationConfig, dump_config  # noqa: E402
 from scooter_drake.diagnosis.attribution import (  # noqa: E402
     DEFAULT_SIGNALS,
+    EffectModel,
     NoiseFloor,
+    deletion_tests,
+    effect_parameters,
+    fit_candidate,
     rank_candidates,
+    refine_onsets,
 )
+from scooter_drake.effects import registry  # noqa: E402
 from scooter_drake.io import atomic_write, write_frame  # noqa: E402
 from scooter_drake.runs import read_dataset  # noqa: E402
 from scooter_drake.tuning.objective import prepare_run  # noqa: E402
+from scooter_drake.tuning.parameters import ParameterSet  # noqa: E402
 from scooter_drake.tuning.validation import compare, level_name, simulate_levels  # noqa: E402
 from scooter_drake.viz import save_figure  # noqa: E402
 
@@ -50,14 +57,19 @@ COST_SIGNALS = (
 
 @dataclasses.dataclass
 class Diagnosis:
-    table: pd.DataFrame  # ranked candidates
-    chosen: str | None  # the best significant candidate, or None
+    table: pd.DataFrame  # ranked candidates (first forward step, on the base model)
+    chosen: tuple  # the significant effects in the order found (empty: nothing missing)
     augmented: SimulationConfig
     before: dict  # validation tables of the base model
     after: dict  # ... of the augmented model
     residual_summary: pd.DataFrame | None
     sparse_terms: pd.DataFrame | None
     wall_time_s: float
+    tables: list = dataclasses.field(default_factory=list)  # one ranked table per forward step
+    joint: object = None  # CandidateResult of the joint refit (more than one effect chosen)
+    onsets: str = ""
+    laws: list = dataclasses.field(default_factory=list)  # sindy.ResidualLaw per signal
+    deletion: pd.DataFrame | None = None  # final check: does each entered effect stay?
 
 
 def _split(runs, fit_levels):
@@ -69,38 +81,68 @@ def _split(runs, fit_levels):
 
 
 def _residual_analysis(config, runs, signals):
-    """Residual structure per signal (optional module; None if unavailable)."""
-    try:
-        from scooter_drake.diagnosis import residuals as R
-    except ImportError:
-        return None, None
+    """Residual structure per signal, pooled braking-phase laws, per-run sparse regressions."""
+    from scooter_drake.diagnosis import residuals as R
+    from scooter_drake.diagnosis import sindy as S
     from scooter_drake.diagram import MakeScooterDiagram
 
     plant = MakeScooterDiagram(config).plant
     total_mass = plant.CalcTotalMass(plant.CreateDefaultContext())
     frames = simulate_levels(config, [r.braking_level for r in runs], after_s=2.0)
+    t_b_sim = config.maneuver.t_brake_s
+    laws = []
+    for signal in signals:
+        if signal == "ax_deck_mps2":
+            target = "the longitudinal residual force m (a_x,meas - a_x,sim)"
+            unit, scale = "N", total_mass
+        elif signal.startswith("gyro_"):
+            target, unit, scale = f"the {signal} residual", "rad/s", 1.0
+        else:
+            continue
+        try:
+            laws.append(
+                S.braking_residual_law(
+                    runs, frames, t_b_sim, signal, scale=scale, target=target, unit=unit
+                )
+            )
+        except ValueError:
+            continue
     rows, sparse = [], []
     for run in runs:
         sim = frames[run.braking_level]
         try:
-            table = R.residual_report(run, sim, signals, config.maneuver.t_brake_s)
+            table = R.residual_report(run, sim, signals, t_b_sim)
         except (AttributeError, ValueError):
             continue
         table.insert(0, "run_id", run.run_id)
         rows.append(table)
         try:
-            from scooter_drake.diagnosis import sindy as S
-
-            terms = S.describe_residuals(
-                run, sim, config.maneuver.t_brake_s, total_mass_kg=total_mass
-            )
+            terms = S.describe_residuals(run, sim, t_b_sim, total_mass_kg=total_mass)
             terms.insert(0, "run_id", run.run_id)
             sparse.append(terms)
-        except (ImportError, AttributeError, ValueError):
+        except (AttributeError, ValueError):
             pass
     summary = pd.concat(rows, ignore_index=True) if rows else None
     sparse_terms = pd.concat(sparse, ignore_index=True) if sparse else None
-    return summary, sparse_terms
+    return summary, sparse_terms, laws
+
+
+def _onsets_measured(raw, onset: str) -> bool:
+    if onset not in ("auto", "metadata", "detect"):
+        raise ValueError(f"onset = {onset!r}: expected 'auto', 'metadata' or 'detect'")
+    have = all(r.meta.t_brake_s is not None for r in raw)
+    if onset == "metadata" and not have:
+        missing = next(r.meta.run_id for r in raw if r.meta.t_brake_s is None)
+        raise ValueError(f"run {missing}: onset = 'metadata' but its metadata has no t_brake_s")
+    return onset == "metadata" or (onset == "auto" and have)
+
+
+def _with_values(config: SimulationConfig, result) -> SimulationConfig:
+    out = copy.deepcopy(config)
+    for name, value in zip(result.names, result.x, strict=True):
+        effect, parameter = name.split(".", 1)
+        out.effects.setdefault(effect, {})[parameter] = float(value)
+    return out
 
 
 def diagnose(
@@ -113,55 +155,115 @@ def diagnose(
     signals=DEFAULT_SIGNALS,
     workers: int = 2,
     max_evaluations: int = 40,
+    max_effects: int = 2,
+    onset: str = "auto",
     overwrite: bool = False,
     progress: bool = True,
 ) -> Diagnosis:
-    """Run the whole diagnosis of ``model`` on ``dataset`` and write the report to ``out_dir``."""
+    """Run the whole diagnosis of ``model`` on ``dataset`` and write the report to ``out_dir``.
+
+    Forward selection: every candidate is fitted and ranked; the best significant one is added
+    to the model and the remaining candidates are ranked again on top of it, up to
+    ``max_effects`` effects or until none is significant. With more than one effect chosen,
+    their parameters are then refitted together. ``onset``: ``"metadata"`` aligns the runs at
+    their metadata ``t_brake_s`` (a measured lever onset), ``"detect"`` detects the onset from
+    the signals and refines it on the model, ``"auto"`` takes the metadata when every run has it.
+    """
     start = time.perf_counter()
     out_dir = Path(out_dir)
     if (out_dir / "report.md").exists() and not overwrite:
         raise FileExistsError(f"{out_dir / 'report.md'} exists: choose another folder")
+    if max_effects < 1:
+        raise ValueError(f"max_effects = {max_effects}: must be >= 1")
     raw = read_dataset(dataset)
+    measured_onsets = _onsets_measured(raw, onset)
     present = [s for s in signals if all(s in r.data for r in raw)]
-    runs = [prepare_run(r, present, body_cutoff_hz=None) for r in raw]
+    runs = [
+        prepare_run(r, present, body_cutoff_hz=None, onset_from_metadata=measured_onsets)
+        for r in raw
+    ]
     fit, held = _split(runs, set(fit_levels))
     noise = NoiseFloor.from_runs(runs, present)
-    table, (base_fit, base_held), results = rank_candidates(
-        model,
-        fit,
-        held,
-        candidates=candidates,
-        signals=present,
-        noise=noise,
-        workers=workers,
-        max_evaluations=max_evaluations,
-        progress=progress,
-    )
-    significant = table[table.significant]
-    chosen = significant.iloc[0]["effect"] if len(significant) else None
+    if not measured_onsets:  # detected onsets: align them once on the base model
+        aligner = EffectModel(model, (), None, tuple(fit), noise, tuple(present))
+        fit = list(refine_onsets(aligner, fit))
+        held = list(refine_onsets(aligner, held)) if held else held
+    remaining = list(candidates or sorted(registry()))
+    tables, chosen = [], []
     augmented = copy.deepcopy(model)
+    scores, results_of = None, {}
+    while remaining and len(chosen) < max_effects:
+        table, round_scores, results = rank_candidates(
+            augmented,
+            fit,
+            held,
+            candidates=remaining,
+            signals=present,
+            noise=noise,
+            workers=workers,
+            max_evaluations=max_evaluations,
+            progress=progress,
+            refine=False,
+        )
+        scores = scores or round_scores  # the base model's scores (first round)
+        tables.append(table)
+        entering = table[table.enters]
+        if not len(entering):
+            break
+        name = entering.iloc[0]["effect"]
+        chosen.append(name)
+        remaining.remove(name)
+        results_of[name] = results[name]
+        augmented = _with_values(augmented, results[name])
+    joint, deletion = None, None
     if chosen:
-        result = results[chosen]
-        for name, value in zip(result.names, result.x, strict=True):
-            effect, parameter = name.split(".", 1)
-            augmented.effects.setdefault(effect, {})[parameter] = float(value)
+        if len(chosen) > 1:
+            joint = _joint_refit(model, chosen, augmented, fit, held, noise, present,
+                                 max_evaluations)  # fmt: skip
+        else:
+            joint = results_of[chosen[0]]
+        deletion = deletion_tests(model, joint, fit, held, noise, present, scores)
+        kept = [n for n in chosen if deletion.set_index("effect").loc[n, "significant"]]
+        if kept and kept != chosen:  # refit what stays
+            joint = _joint_refit(model, kept, augmented, fit, held, noise, present,
+                                 max_evaluations)  # fmt: skip
+        chosen = kept
+        augmented = _with_values(model, joint) if chosen else copy.deepcopy(model)
+    base_fit, base_held = scores
     cost_signals = [s for s in COST_SIGNALS if s in present]
-    paper_runs = [prepare_run(r, cost_signals) for r in raw]  # filtered, as the paper compares
+    paper_runs = [  # filtered, as the paper compares
+        prepare_run(r, cost_signals, onset_from_metadata=measured_onsets) for r in raw
+    ]
     before = compare(model, paper_runs, signals=cost_signals)
     after = compare(augmented, paper_runs, signals=cost_signals) if chosen else before
-    residual_summary, sparse_terms = _residual_analysis(model, runs, present)
+    residual_summary, sparse_terms, laws = _residual_analysis(model, runs, present)
     diagnosis = Diagnosis(
-        table=table,
-        chosen=chosen,
+        table=tables[0],
+        chosen=tuple(chosen),
         augmented=augmented,
         before=before,
         after=after,
         residual_summary=residual_summary,
         sparse_terms=sparse_terms,
         wall_time_s=time.perf_counter() - start,
+        tables=tables,
+        joint=joint if len(chosen) > 1 else None,
+        deletion=deletion,
+        onsets="measured (metadata t_brake_s)" if measured_onsets else "detected and refined",
+        laws=laws,
     )
     _write(diagnosis, out_dir, fit, held, base_fit, base_held, paper_runs, cost_signals)
     return diagnosis
+
+
+def _joint_refit(model, chosen, augmented, fit, held, noise, signals, max_evaluations):
+    """Refit the chosen effects' parameters together, from the values of the forward steps."""
+    start = {f"{name}.{k}": v for name in chosen for k, v in augmented.effects[name].items()}
+    parameters = ParameterSet(
+        [dataclasses.replace(p, initial=float(start[p.name])) for p in effect_parameters(chosen)]
+    )
+    joint = EffectModel(model, tuple(chosen), parameters, tuple(fit), noise, tuple(signals))
+    return fit_candidate(joint, tuple(held), max_evaluations=max_evaluations * len(chosen))
 
 
 def error_table(before: dict, after: dict, fit_levels) -> pd.DataFrame:
@@ -217,10 +319,27 @@ def _write(d: Diagnosis, out_dir, fit, held, base_fit, base_held, paper_runs, co
         write_frame(d.residual_summary, out_dir / "residual_structure.csv")
     if d.sparse_terms is not None:
         write_frame(d.sparse_terms, out_dir / "sparse_regression.csv")
+    if d.laws:
+        law_rows = [
+            {
+                "target": law.target,
+                "unit": law.unit,
+                "terms": " + ".join(law.terms),
+                "coefficients": "; ".join(f"{k} = {v:.6g}" for k, v in law.coef.items()),
+                "delta_bic": law.delta_bic,
+                "significant": law.significant,
+                "loro_rmse": law.loro_rmse,
+                "residual_rms": law.empty_rmse,
+                "samples": law.n,
+                "window": law.window,
+            }
+            for law in d.laws
+        ]
+        write_frame(pd.DataFrame(law_rows), out_dir / "residual_laws.csv")
     with atomic_write(out_dir / "augmented.yaml") as handle:
         handle.write(
-            f"# Augmented model from scooter-drake diagnose: effect {d.chosen or 'none'}\n"
-            + dump_config(d.augmented)
+            "# Augmented model from scooter-drake diagnose: effect(s) "
+            f"{' + '.join(d.chosen) or 'none'}\n" + dump_config(d.augmented)
         )
     t_b = d.augmented.maneuver.t_brake_s
     _plot_residuals(
@@ -238,11 +357,42 @@ def _write(d: Diagnosis, out_dir, fit, held, base_fit, base_held, paper_runs, co
         + (f", held-out {base_held.rss_w / base_held.n:.3f}" if base_held else "")
         + ".",
         "",
+        f"Braking onsets: {d.onsets}.",
+        "",
         "## Candidates (fitted with the rider gains held at the model's values)",
         "",
-        _markdown(d.table.reset_index()),
+        "Significant: delta BIC < -10 on the fitting runs and held-out delta (log-likelihood "
+        "ratio on the held-out runs, parameters frozen) < -2.",
         "",
-        f"**Chosen: {d.chosen}**"
+    ]
+    for step, table in enumerate(d.tables or [d.table], start=1):
+        on_top = " + ".join(d.chosen[: step - 1]) or "the model"
+        lines += [
+            f"### Step {step}: candidates on top of {on_top}",
+            "",
+            _markdown(table.reset_index()),
+            "",
+        ]
+    if d.joint is not None:
+        values = ", ".join(
+            f"{n} = {v:.4g} +/- {e:.2g} {u}"
+            for n, v, e, u in zip(d.joint.names, d.joint.x, d.joint.uncertainty, d.joint.units,
+                                  strict=True)
+        )  # fmt: skip
+        lines += [f"Joint refit of {' + '.join(d.chosen)}: {values}.", ""]
+    if d.deletion is not None:
+        lines += [
+            "### Final check: does each entered effect stay?",
+            "",
+            "The final model against itself without the effect (an effect enters a step when "
+            "it is significant, or when it lowers the BIC and explains at least half of the "
+            "residual; it stays only if significant here).",
+            "",
+            _markdown(d.deletion),
+            "",
+        ]
+    lines += [
+        f"**Chosen: {' + '.join(d.chosen)}**"
         if d.chosen
         else "**No candidate is significant**: "
         "nothing the library holds is missing at this noise level.",
@@ -255,10 +405,19 @@ def _write(d: Diagnosis, out_dir, fit, held, base_fit, base_held, paper_runs, co
         "`validate --model`). Residual figure: `residuals_before_after.png`.",
         "",
     ]
-    if d.sparse_terms is not None and len(d.sparse_terms):
-        lines += ["## Data-driven path (sparse regression of the residuals)", ""]
-        lines += [f"- {row.run_id}: {row.description}" for row in d.sparse_terms.itertuples()
-                  if hasattr(row, "description")]  # fmt: skip
+    if d.laws:
+        lines += [
+            "## Data-driven path: what law does each residual follow?",
+            "",
+            "For effects outside the library: each residual of the base model over the braking "
+            "phase, all runs pooled, regressed on every subset of up to three physical terms; "
+            "the sparsest subset within one standard error of the best leave-one-run-out "
+            "prediction is reported, significant when its BIC (effective sample size) is more "
+            "than 10 below that of no term. "
+            "Per-run sparse regressions (STLSQ) of the whole records: `sparse_regression.csv`.",
+            "",
+        ]
+        lines += [f"- {law.describe()}" for law in d.laws]
         lines.append("")
     with atomic_write(out_dir / "report.md") as handle:
         handle.write("\n".join(lines))

@@ -58,6 +58,7 @@ Pure numpy / scipy / pandas (pysindy is not a dependency). Design:
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 
@@ -67,7 +68,11 @@ import pandas as pd
 from .residuals import _delayed, _finite_array, _require_columns, _smoothed_derivative, _time_base
 
 __all__ = [
+    "BODY_LAW_TERMS",
     "DEFAULT_LIBRARY_DELAYS_S",
+    "FORCE_LAW_TERMS",
+    "ResidualLaw",
+    "braking_residual_law",
     "SparseResidualModel",
     "describe",
     "describe_residuals",
@@ -894,3 +899,241 @@ def describe_residuals(
             }
         )
     return pd.DataFrame(rows)
+
+
+# --------------------------------------------------------------------------------------------
+# pooled law of a residual over the braking phase (best subset, all runs together)
+# --------------------------------------------------------------------------------------------
+#: Terms of :func:`braking_residual_law` for the longitudinal residual force [N].
+FORCE_LAW_TERMS: tuple[str, ...] = (
+    "1",
+    "v",
+    "v^2",
+    "brake",
+    "slip_front*Fz_front",
+    "slip_rear*Fz_rear",
+)
+#: ... and for a body (gyro) residual [rad/s].
+BODY_LAW_TERMS: tuple[str, ...] = ("1", "v", "v^2", "brake", "pitch", "pitch_rate")
+#: A law is reported as significant when its BIC is this much below the empty model's.
+LAW_BIC_THRESHOLD = 10.0
+
+
+@dataclasses.dataclass
+class ResidualLaw:
+    """The sparse law a residual follows over the braking phase of a set of runs.
+
+    ``coef`` maps each selected term to its coefficient in ``target unit per term unit``;
+    ``subsets`` scores every subset tried (BIC with the effective sample size, leave-one-run-out
+    prediction RMSE).
+    """
+
+    target: str
+    unit: str
+    terms: tuple
+    coef: dict
+    units: dict
+    r2: float
+    delta_bic: float  # selected law vs no term (negative: the law explains structure)
+    loro_rmse: float  # leave-one-run-out prediction RMSE of the selected law [target unit]
+    empty_rmse: float  # RMS of the residual itself [target unit]
+    n: int
+    n_runs: int
+    window: str
+    subsets: pd.DataFrame
+    selection: str = ""
+
+    @property
+    def significant(self) -> bool:
+        return bool(self.terms) and self.delta_bic < -LAW_BIC_THRESHOLD
+
+    def describe(self) -> str:
+        where = f"{self.window}, {self.n_runs} runs pooled, {self.n} samples"
+        if not self.significant:
+            return (
+                f"{self.target}: no term explains the residual beyond its noise ({where}; "
+                f"best law {' + '.join(self.terms) or 'none'} at delta BIC "
+                f"{self.delta_bic:.1f} > -{LAW_BIC_THRESHOLD:g})"
+            )
+        parts = []
+        for k, term in enumerate(self.terms):
+            c = self.coef[term]
+            sign = "-" if c < 0 else ("" if k == 0 else "+")
+            unit = _coef_unit(self.unit, self.units.get(term, "1"))
+            body = f"{abs(c):.3g} [{unit}]" if term == "1" else f"{abs(c):.3g} * {term} [{unit}]"
+            parts.append(f"{sign}{body}" if k == 0 else f"{sign} {body}")
+        text = f"{self.target} behaves like " + " ".join(parts)
+        text += (
+            f" ({where}; delta BIC {self.delta_bic:.0f} vs no term; leave-one-run-out RMSE "
+            f"{self.loro_rmse:.3g} vs {self.empty_rmse:.3g} {self.unit} without)"
+        )
+        if self.terms == ("v^2",) and self.coef["v^2"] < 0 and self.unit == "N":
+            cda = -2.0 * self.coef["v^2"] / 1.2
+            text += f"; a drag-like force, C_d A = {cda:.3g} m^2 at rho = 1.2 kg/m^3"
+        return text
+
+
+def _effective_fraction(residuals: Sequence[np.ndarray]) -> float:
+    """N_eff / N from the pooled lag-1 autocorrelation of per-run residuals (AR(1))."""
+    lagged = sum(float(e[1:] @ e[:-1]) for e in residuals if len(e) > 1)
+    squares = sum(float(e[:-1] @ e[:-1]) for e in residuals if len(e) > 1)
+    rho = min(max(lagged / squares if squares > 0 else 0.0, 0.0), 0.999)
+    return (1.0 - rho) / (1.0 + rho)
+
+
+def braking_residual_law(
+    runs,
+    frames: dict,
+    t_b_sim: float,
+    signal: str = "ax_deck_mps2",
+    *,
+    scale: float = 1.0,
+    target: str | None = None,
+    unit: str | None = None,
+    terms: Sequence[str] | None = None,
+    start_s: float = 0.1,
+    end_s: float = 2.0,
+    min_speed_mps: float = 0.5,
+    max_terms: int = 3,
+) -> ResidualLaw:
+    """Best-subset law of one residual over the braking phase, all runs pooled.
+
+    The residual (measured - simulated, aligned at each run's onset, times ``scale``: the total
+    mass turns the a_x residual into the longitudinal residual force [N]) is taken from
+    ``start_s`` after the onset (past the onset transient, whose residual is timing) to
+    ``end_s`` or until the simulated speed falls below ``min_speed_mps`` (a scooter at rest has
+    no speed law). Pooling the runs of every level spans speeds from the cruise to the stop and
+    several brake levels, which separates ``1``, ``v`` and ``v^2`` where one short window of one
+    run cannot. Every subset of at most ``max_terms`` of ``terms`` is fitted by least squares and
+    scored by its leave-one-run-out prediction error (each run predicted by the law fitted on
+    the others); the sparsest subset within one standard error of the best is selected (terms
+    that only absorb run-to-run differences do not predict a left-out run). It is reported
+    significant when its ``BIC = N_eff ln(RSS / N) + k ln(N_eff)`` is more than
+    ``LAW_BIC_THRESHOLD`` below the empty model's, ``N_eff`` from the lag-1 autocorrelation of
+    the full-library fit's residual (the noise, if the library holds the law).
+
+    Parameters
+    ----------
+    runs : sequence of PreparedRun-like
+        ``.data`` (with ``time_s`` and ``signal``), ``.t_brake_s`` [s], ``.braking_level``.
+    frames : dict
+        Simulations by braking level (``simulate_levels``) or by run id, with the library's
+        source columns (``speed_mps``, ``brake``, ``slip_*``, ``fz_*_N``, ``pitch_deck_rad``).
+    t_b_sim : float
+        Braking onset of the simulations [s].
+
+    Returns
+    -------
+    ResidualLaw
+
+    Raises
+    ------
+    ValueError
+        No run with samples in the window, ``signal`` absent, unknown term.
+    """
+    from itertools import combinations
+
+    from .residuals import aligned_simulation, residual_series
+
+    if terms is None:
+        terms = FORCE_LAW_TERMS if signal == "ax_deck_mps2" else BODY_LAW_TERMS
+    terms = tuple(terms)
+    ys, xs, units = [], [], {}
+    for run in runs:
+        sim = frames.get(getattr(run, "run_id", None))
+        if sim is None:
+            sim = frames[run.braking_level]
+        if signal not in run.data or signal not in sim:
+            raise ValueError(f"run {getattr(run, 'run_id', '?')}: no column {signal!r}")
+        res = residual_series(run.data, sim, [signal], run.t_brake_s, t_b_sim)
+        aligned = aligned_simulation(run.data, sim, run.t_brake_s, t_b_sim)
+        keep = (res["t_rel_s"] >= start_s) & (res["t_rel_s"] <= end_s)
+        keep &= aligned["speed_mps"].to_numpy() >= min_speed_mps
+        if keep.sum() < 10:
+            continue
+        library = feature_library(aligned[keep.to_numpy()].reset_index(drop=True), terms)
+        units.update(library.attrs["units"])
+        xs.append(library.to_numpy())
+        ys.append(scale * res[signal].to_numpy()[keep.to_numpy()])
+    if not ys:
+        raise ValueError(f"no run has samples of {signal} in the braking window")
+    y, X = np.concatenate(ys), np.vstack(xs)
+    n = len(y)
+    bounds = np.cumsum([0] + [len(v) for v in ys])
+
+    def fit(cols):
+        if not cols:
+            return np.zeros(0), y.copy()
+        A = X[:, cols]
+        beta = np.linalg.lstsq(A, y, rcond=None)[0]
+        return beta, y - A @ beta
+
+    _, full = fit(list(range(len(terms))))
+    n_eff = max(
+        n * _effective_fraction([full[a:b] for a, b in zip(bounds, bounds[1:], strict=False)]), 2.0
+    )
+
+    def bic(rss, k):
+        return n_eff * math.log(max(rss, 1e-300) / n) + k * math.log(n_eff)
+
+    def loro_errors(cols):
+        if not cols or len(ys) < 2:
+            return fit(cols)[1]
+        errors = []
+        for a, b in zip(bounds, bounds[1:], strict=False):
+            train = np.r_[0:a, b:n]
+            beta = np.linalg.lstsq(X[train][:, cols], y[train], rcond=None)[0]
+            errors.append(y[a:b] - X[a:b, cols] @ beta)
+        return np.concatenate(errors)
+
+    def loro(cols):
+        return float(np.sqrt(np.mean(loro_errors(cols) ** 2)))
+
+    rows = []
+    for k in range(0, min(max_terms, len(terms)) + 1):
+        for cols in combinations(range(len(terms)), k):
+            beta, e = fit(list(cols))
+            rows.append(
+                {
+                    "terms": " + ".join(terms[c] for c in cols) or "(none)",
+                    "k": k,
+                    "bic": bic(float(e @ e), k),
+                    "loro_rmse": loro(list(cols)),
+                    "cols": cols,
+                    "beta": beta,
+                }
+            )
+    table = pd.DataFrame(rows)
+    empty_bic = float(table.loc[table.k == 0, "bic"].iloc[0])
+    table["delta_bic"] = table["bic"] - empty_bic
+    # one-standard-error rule (Breiman et al. 1984) on the leave-one-run-out error: the sparsest
+    # subset whose prediction MSE is within one standard error of the best one's (terms that
+    # only soak up run-to-run differences do not predict a left-out run)
+    table = table.sort_values(["loro_rmse", "k"]).reset_index(drop=True)
+    best_cols = list(table.iloc[0]["cols"])
+    e_best = loro_errors(best_cols)
+    mse_best = float(np.mean(e_best**2))
+    se = float(np.std(e_best**2)) / math.sqrt(max(n * _effective_fraction([e_best]), 1.0))
+    within = table[table.loro_rmse**2 <= mse_best + se]
+    pick = within.sort_values(["k", "loro_rmse"]).iloc[0]
+    cols = list(pick["cols"])
+    _, e = fit(cols)
+    r2 = 1.0 - float(e @ e) / float(((y - y.mean()) ** 2).sum()) if n > 1 else 0.0
+    best = pick
+    return ResidualLaw(
+        target=target or f"the {signal} residual",
+        unit=unit or "1",
+        terms=tuple(terms[c] for c in cols),
+        coef={terms[c]: float(b) for c, b in zip(cols, best["beta"], strict=True)},
+        units=units,
+        r2=r2,
+        delta_bic=float(best["bic"]) - empty_bic,
+        loro_rmse=loro(cols),
+        empty_rmse=float(np.sqrt(np.mean(y**2))),
+        n=n,
+        n_runs=len(ys),
+        window=f"braking phase t_b + {start_s:g} s to t_b + {end_s:g} s or v < {min_speed_mps:g}"
+        " m/s",
+        subsets=table.drop(columns=["cols", "beta"]).head(12),
+        selection="one-standard-error rule on the leave-one-run-out error",
+    )

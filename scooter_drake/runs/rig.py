@@ -77,6 +77,7 @@ def plan_campaign(config: RigConfig) -> list[RigRun]:
     """Draw every run's variation (same seed, same plan)."""
     nominal = config.truth
     nominal_speed = nominal.powertrain.cutoff_speed_kmh / 3.6
+    step = nominal.numerics.time_step_s
     plan = []
     for level_number, level in enumerate(config.levels):
         for repetition in range(1, config.repetitions + 1):
@@ -94,7 +95,11 @@ def plan_campaign(config: RigConfig) -> list[RigRun]:
                     level=level,
                     repetition=repetition,
                     braking_level=draw.braking_level,
-                    t_brake_s=draw.t_brake_s,
+                    # on the truth's plant-step grid: the discrete plant applies a lever step at
+                    # the first step at or after it, so an onset between two steps would be
+                    # logged up to one step (2 ms) early. On the grid, the metadata onset is
+                    # the time the brake command really reaches the truth (a lever switch).
+                    t_brake_s=round(draw.t_brake_s / step) * step,
                     cutoff_speed_kmh=draw.initial_speed_mps * 3.6,
                     trigger_offset_s=draw.trigger_offset_s,
                 )
