@@ -122,6 +122,11 @@ def build_parser() -> argparse.ArgumentParser:
         default="auto",
         help="braking onsets: metadata t_brake_s (a lever switch), detected, or auto",
     )
+    diagnose.add_argument(
+        "--match-speeds",
+        action="store_true",
+        help="set the model's cruise speed per run to the measured one (scattered campaigns)",
+    )
     diagnose.add_argument("--overwrite", action="store_true", help="replace an existing report")
     validate = sub.add_parser("validate", help="validation report of a model on a data set")
     validate.add_argument("dataset", type=Path, help="data set folder")
@@ -238,6 +243,7 @@ def _diagnose(args) -> int:
             workers=args.workers,
             max_effects=args.max_effects,
             onset=args.onset,
+            match_speeds=args.match_speeds,
             overwrite=args.overwrite,
         )
     except (OSError, ValueError, RunFormatError) as err:

@@ -211,6 +211,29 @@ class SavedState:
     discrete_state: list  # one numpy array per discrete state group of the diagram context
     config_key: str  # pre-braking part of the config it was made with (see cruise_key)
     plant_state: np.ndarray | None = None  # the plant's [q; v] alone
+    # discrete state groups by (named) leaf system: restores a diagram that gained systems
+    by_system: dict | None = None
+
+
+def _leaf_systems(diagram):
+    """(name, system) of every leaf system of ``diagram``, nested diagrams flattened."""
+    from pydrake.systems.framework import Diagram
+
+    for system in diagram.GetSystems():
+        if isinstance(system, Diagram):
+            yield from _leaf_systems(system)
+        else:
+            yield system.get_name(), system
+
+
+def _groups_by_system(diagram, context) -> dict:
+    out = {}
+    for name, system in _leaf_systems(diagram):
+        sub = system.GetMyContextFromRoot(context)
+        n = sub.num_discrete_state_groups()
+        if n:
+            out[name] = [np.array(sub.get_discrete_state(i).value(), copy=True) for i in range(n)]
+    return out
 
 
 def cruise_key(config: SimulationConfig) -> str:
@@ -231,7 +254,8 @@ def save_state(built: ScooterDiagram, context, config: SimulationConfig) -> Save
     ]
     plant_context = built.plant.GetMyContextFromRoot(context)
     plant_state = np.array(built.plant.GetPositionsAndVelocities(plant_context), copy=True)
-    return SavedState(context.get_time(), groups, cruise_key(config), plant_state)
+    by_system = _groups_by_system(built.diagram, context)
+    return SavedState(context.get_time(), groups, cruise_key(config), plant_state, by_system)
 
 
 def simulate_to(config: SimulationConfig, time_s: float, *, extra_systems=()) -> SavedState:
@@ -275,10 +299,20 @@ def simulate_from(
     if len(saved.discrete_state) == context.num_discrete_state_groups():
         for i, values in enumerate(saved.discrete_state):
             context.get_mutable_discrete_state(i).SetFromVector(values)
-    elif saved.plant_state is not None:
+    elif saved.by_system is not None:
         # The diagram has more state than the one saved (an effect added a delay line or a
-        # filter): restore the plant and leave the added states at their defaults, which are
-        # their steady values in the cruise (zero brake command, posture deviation, lag).
+        # filter): restore every system saved under its name (plant, tyres, ...) and leave the
+        # added ones at their defaults, their steady values in the cruise (zero brake command,
+        # posture deviation, lag).
+        for name, system in _leaf_systems(built.diagram):
+            groups = saved.by_system.get(name)
+            sub = system.GetMyMutableContextFromRoot(context)
+            if groups is None or len(groups) != sub.num_discrete_state_groups():
+                continue
+            if all(sub.get_discrete_state(i).size() == len(g) for i, g in enumerate(groups)):
+                for i, values in enumerate(groups):
+                    sub.get_mutable_discrete_state(i).SetFromVector(values)
+    elif saved.plant_state is not None:
         plant_context = built.plant.GetMyMutableContextFromRoot(context)
         built.plant.SetPositionsAndVelocities(plant_context, saved.plant_state)
     else:

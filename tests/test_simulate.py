@@ -273,3 +273,25 @@ def test_restart_from_saved_cruise_matches_the_full_run():
     )
     with pytest.raises(ValueError, match="recompute"):
         simulate_from(other, saved)
+
+
+def test_restart_into_a_diagram_with_an_added_stateful_effect_is_exact():
+    """A cruise state restarts a diagram that gained a stateful system (a brake dead time adds
+    a delay line): every saved system is restored by name, so before the onset,
+    where the effect has nothing to delay, the run equals the base model's restart exactly."""
+    import copy
+
+    from scooter_drake.simulate import cruise_state, simulate_from
+
+    config = SimulationConfig()
+    config.maneuver.acceleration_s = 6.0
+    config.maneuver.braking_s = 0.5
+    saved = cruise_state(config, lead_s=0.3)
+    effect = copy.deepcopy(config)
+    effect.effects = {"brake_actuation": {"dead_time_s": 0.05, "time_constant_s": 0.02}}
+    end = config.maneuver.t_brake_s + 0.2
+    base = simulate_from(config, saved, end_time_s=end)
+    added = simulate_from(effect, saved, end_time_s=end, strict=False)
+    before = base.time_s < config.maneuver.t_brake_s
+    columns = ["speed_mps", "omega_front_radps", "omega_rear_radps", "fx_front_N", "fx_rear_N"]
+    np.testing.assert_array_equal(added[before][columns], base[before][columns])

@@ -221,7 +221,9 @@ class EffectModel:
     def _cruise_state(self, run):
         from scooter_drake.simulate import cruise_state
 
-        lead = 0.1 if self.after_onset else self.settle_s
+        # after-onset effects restart just before the residual window (the restarted run's
+        # first logged sample is not a settled measurement, and the window must be simulated)
+        lead = self.pre_s + 0.05 if self.after_onset else max(self.settle_s, self.pre_s + 0.05)
         # the braking level does not act before the onset: runs that cruise alike share a state
         key = (self._speed_factor.get(run.run_id, 1.0), lead)
         if key not in self._cruise:
@@ -392,6 +394,7 @@ def rank_candidates(
     progress: bool = True,
     match_speeds: bool = False,
     refine: bool = True,
+    speed_factor: dict | None = None,
 ):
     """Fit every candidate; returns (ranked table, base scores, candidate results).
 
@@ -410,7 +413,9 @@ def rank_candidates(
     noise = noise or NoiseFloor.from_runs(all_runs, signals)
     candidates = list(candidates or sorted(registry()))
     base_model = EffectModel(base, (), None, fit_runs, noise, signals)
-    if match_speeds:
+    if speed_factor is not None:  # measured once by the caller (EffectModel.match_speeds)
+        base_model._speed_factor = dict(speed_factor)
+    elif match_speeds:
         base_model.match_speeds(all_runs)
     if refine:  # detected onsets: align them on the base model (see the module docstring)
         fit_runs = refine_onsets(base_model, fit_runs)
@@ -490,7 +495,7 @@ def candidate_table(results, base_fit: ResidualScore, base_held: ResidualScore |
 
 def deletion_tests(
     base: SimulationConfig, joint: CandidateResult, fit_runs, held_out_runs, noise, signals,
-    base_scores,
+    base_scores, speed_factor: dict | None = None,
 ) -> pd.DataFrame:  # fmt: skip
     """Does each effect of a fitted multi-effect model earn its place? One row per effect.
 
@@ -511,6 +516,7 @@ def deletion_tests(
             keep = [i for i, p in enumerate(joint.names) if not p.startswith(name + ".")]
             model = EffectModel(base, tuple(others), effect_parameters(others), fit_runs,
                                 noise, tuple(signals))  # fmt: skip
+            model._speed_factor = dict(speed_factor or {})
             x = joint.x[keep]
             without_fit = model.score_at(x)
             without_held = model.score_at(x, held_out_runs) if held_out_runs else None

@@ -157,6 +157,7 @@ def diagnose(
     max_evaluations: int = 40,
     max_effects: int = 2,
     onset: str = "auto",
+    match_speeds: bool = False,
     overwrite: bool = False,
     progress: bool = True,
 ) -> Diagnosis:
@@ -168,6 +169,9 @@ def diagnose(
     their parameters are then refitted together. ``onset``: ``"metadata"`` aligns the runs at
     their metadata ``t_brake_s`` (a measured lever onset), ``"detect"`` detects the onset from
     the signals and refines it on the model, ``"auto"`` takes the metadata when every run has it.
+    ``match_speeds`` sets the model's cruise speed per run to the run's measured one (a nuisance
+    of campaigns whose cruise speed scatters; it also hides the cruise-speed change an effect
+    such as drag causes, which then shows only in the braking).
     """
     start = time.perf_counter()
     out_dir = Path(out_dir)
@@ -188,6 +192,11 @@ def diagnose(
         aligner = EffectModel(model, (), None, tuple(fit), noise, tuple(present))
         fit = list(refine_onsets(aligner, fit))
         held = list(refine_onsets(aligner, held)) if held else held
+    speed_factor = None
+    if match_speeds:
+        matcher = EffectModel(model, (), None, tuple(fit), noise, tuple(present))
+        matcher.match_speeds(runs)
+        speed_factor = dict(matcher._speed_factor)
     remaining = list(candidates or sorted(registry()))
     tables, chosen = [], []
     augmented = copy.deepcopy(model)
@@ -204,6 +213,7 @@ def diagnose(
             max_evaluations=max_evaluations,
             progress=progress,
             refine=False,
+            speed_factor=speed_factor,
         )
         scores = scores or round_scores  # the base model's scores (first round)
         tables.append(table)
@@ -219,14 +229,14 @@ def diagnose(
     if chosen:
         if len(chosen) > 1:
             joint = _joint_refit(model, chosen, augmented, fit, held, noise, present,
-                                 max_evaluations)  # fmt: skip
+                                 max_evaluations, speed_factor)  # fmt: skip
         else:
             joint = results_of[chosen[0]]
-        deletion = deletion_tests(model, joint, fit, held, noise, present, scores)
+        deletion = deletion_tests(model, joint, fit, held, noise, present, scores, speed_factor)
         kept = [n for n in chosen if deletion.set_index("effect").loc[n, "significant"]]
         if kept and kept != chosen:  # refit what stays
             joint = _joint_refit(model, kept, augmented, fit, held, noise, present,
-                                 max_evaluations)  # fmt: skip
+                                 max_evaluations, speed_factor)  # fmt: skip
         chosen = kept
         augmented = _with_values(model, joint) if chosen else copy.deepcopy(model)
     base_fit, base_held = scores
@@ -256,13 +266,15 @@ def diagnose(
     return diagnosis
 
 
-def _joint_refit(model, chosen, augmented, fit, held, noise, signals, max_evaluations):
+def _joint_refit(model, chosen, augmented, fit, held, noise, signals, max_evaluations,
+                 speed_factor=None):  # fmt: skip
     """Refit the chosen effects' parameters together, from the values of the forward steps."""
     start = {f"{name}.{k}": v for name in chosen for k, v in augmented.effects[name].items()}
     parameters = ParameterSet(
         [dataclasses.replace(p, initial=float(start[p.name])) for p in effect_parameters(chosen)]
     )
     joint = EffectModel(model, tuple(chosen), parameters, tuple(fit), noise, tuple(signals))
+    joint._speed_factor = dict(speed_factor or {})
     return fit_candidate(joint, tuple(held), max_evaluations=max_evaluations * len(chosen))
 
 
