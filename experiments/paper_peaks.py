@@ -26,7 +26,7 @@ heavy, medium and light braking (`scooter_drake/data/paper_peaks.yaml`). Protoco
    heavy equally well, 0.765 and 0.769, while their held-out errors were 4.50 and 2.21; with
    the plain lowest-heavy rule of that run brake actuation would be kept.)
 
-The lever-rate effect (``lever_rate``, registered here): the rider squeezes the brake lever at a
+The lever-rate effect (``lever_rate``, in the effect library): the rider squeezes the lever at a
 finite rate, the same at every level, so S_b rises linearly from 0 at t_b and reaches the level
 S_b after S_b x ``full_lever_time_s`` (a full pull, S_b = 1, takes ``full_lever_time_s``); the
 paper's maneuver steps S_b at t_b. The paper gives no lever signal; its rider brakes "at three
@@ -49,13 +49,10 @@ import time
 
 import numpy as np
 import pandas as pd
-from pydrake.systems.primitives import TrajectorySource
-from pydrake.trajectories import PiecewisePolynomial
 
 from scooter_drake.config import SimulationConfig, model_directory
-from scooter_drake.effects import Effect, EffectParameter, register, registry
+from scooter_drake.effects import registry
 from scooter_drake.simulate import SimulationDivergedError, cruise_state, simulate_from
-from scooter_drake.systems.driver import command_trajectory
 from scooter_drake.targets import features_from_simulation, load_targets, score_targets
 from scooter_drake.tuning.objective import with_braking_level
 from scooter_drake.tuning.parameters import Parameter, ParameterSet
@@ -76,42 +73,6 @@ START_FRACTIONS = (None, 0.3, 0.7)
 # free). Chosen before any fit; it ranks the optima of the restarts by closeness to the defaults
 # where the 6 heavy targets do not separate them.
 REGULARISATION = 0.1  # None: the parameters' initial values (the defaults)
-
-
-class LeverRate(Effect):
-    """Brake lever pulled at a finite rate: S_b(t) = min(S_b, (t - t_b) / full_lever_time_s)."""
-
-    name = "lever_rate"
-    description = "rider pulls the brake lever at one finite rate at every braking level"
-    parameters = (
-        EffectParameter(
-            "full_lever_time_s", "s", 0.0, 0.6, 0.0, "time a full pull (S_b 0 -> 1) takes"
-        ),
-    )
-    signals = ("ax_deck_mps2", "gyro_thigh_z_radps", "gyro_shank_z_radps")
-
-    def command_filter(self, builder, commands_port, values, config):
-        full = float(values["full_lever_time_s"])
-        if full <= 0.0:
-            return commands_port
-        maneuver = config.maneuver
-        t_b, level = maneuver.t_brake_s, maneuver.braking_level
-        base = command_trajectory(maneuver)  # [S_a, S_b]; only S_b after t_b changes
-        times = [t for t in base.get_segment_times() if t < t_b - 1e-5]
-        values_ = [base.value(t).ravel() for t in times]
-        for t in (t_b, min(t_b + level * full, maneuver.duration_s), maneuver.duration_s):
-            if t > times[-1] + 1e-9:
-                times.append(t)
-                values_.append(np.array([0.0, min(level, (t - t_b) / full)]))
-        source = builder.AddSystem(
-            TrajectorySource(PiecewisePolynomial.FirstOrderHold(times, np.array(values_).T))
-        )
-        source.set_name("driver_lever_rate")
-        return source.get_output_port()  # replaces the driver's (time-only) commands
-
-
-if LeverRate.name not in registry():
-    register(LeverRate)
 
 
 class LogBox:

@@ -58,6 +58,10 @@ class Effect:
     parameters: ClassVar[tuple[EffectParameter, ...]] = ()
     # Signals the effect is expected to show in (documentation and the diagnosis' hints).
     signals: ClassVar[tuple[str, ...]] = ()
+    # False when the effect changes nothing before the braking onset (brake dynamics, sensors,
+    # ...): the diagnosis then restarts every evaluation from one shared cruise state. True (the
+    # safe default) re-settles the cruise with the effect on before each braking run.
+    acts_before_onset: ClassVar[bool] = True
 
     def configure(self, config, values: dict):
         return config

@@ -56,6 +56,7 @@ LIBRARY = (
     "imu_misalignment",
     "gyro_bias",
     "time_offset",
+    "lever_rate",
 )
 
 
@@ -150,6 +151,7 @@ def medium(cruise):
         "base": {},
         "dead": {"brake_actuation": {"dead_time_s": 0.05}},
         "lag": {"brake_actuation": {"dead_time_s": 0.031, "time_constant_s": 0.1}},
+        "lever": {"lever_rate": {"full_lever_time_s": 0.2}},
     }
     return {name: restart(cruise, e, 0.5)[0] for name, e in cases.items()}
 
@@ -286,6 +288,21 @@ def test_brake_lag_delays_the_stop_by_dead_time_plus_tau(medium):
     decel = -speed_slope(base, T_B + 0.5, END)
     loss = lag.speed_mps.iloc[-1] - base.speed_mps.iloc[-1]
     assert loss == pytest.approx(decel * 0.131, rel=0.01)
+
+
+def test_lever_rate_ramps_the_lever_and_delays_the_stop_by_half_the_ramp(medium):
+    """Full pull 0.2 s at S_b = 0.5: the brake torque rises linearly to its level in 0.1 s, so
+    the braking force half-way up the ramp is half the settled one; and with the force
+    proportional to the torque the ramp's impulse comes on average half a ramp (0.05 s) late:
+    the speed afterwards is higher by a * 0.05 s."""
+    base, lever = medium["base"], medium["lever"]
+    t = lever.time_s.to_numpy() - T_B
+    force = (lever.fx_front_N + lever.fx_rear_N).to_numpy()
+    half, settled = (force[int(np.argmin(np.abs(t - at)))] for at in (0.05, 0.3))
+    assert half / settled == pytest.approx(0.5, abs=0.05)
+    decel = -speed_slope(base, T_B + 0.5, END)
+    gain = lever.speed_mps.iloc[-1] - base.speed_mps.iloc[-1]
+    assert gain == pytest.approx(decel * 0.05, rel=0.03)
 
 
 # -- tyre relaxation --------------------------------------------------------------------------

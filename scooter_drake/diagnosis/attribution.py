@@ -62,16 +62,6 @@ DEFAULT_SIGNALS = (
     "gyro_thigh_z_radps",
     "gyro_shank_z_radps",
 )
-# Effects that act only after the braking onset: one cruise state serves every evaluation.
-AFTER_ONSET = (
-    "brake_actuation",
-    "tyre_relaxation",
-    "road_friction",
-    "neuromuscular_delay",
-    "imu_misalignment",
-    "gyro_bias",
-    "time_offset",
-)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -178,7 +168,8 @@ class EffectModel:
 
     @property
     def after_onset(self) -> bool:
-        return all(name in AFTER_ONSET for name in self.effect_names)
+        known = registry()  # effects declare it (Effect.acts_before_onset)
+        return all(not known[name].acts_before_onset for name in self.effect_names)
 
     def config_at(self, x) -> SimulationConfig:
         config = copy.deepcopy(self.base)

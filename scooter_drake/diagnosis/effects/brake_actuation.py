@@ -71,6 +71,7 @@ def fraction_and_lag_system(fraction: float, tau_s: float, step_s: float) -> Lin
 @register
 class BrakeActuation(Effect):
     name = "brake_actuation"
+    acts_before_onset = False  # changes nothing in the settled cruise
     description = "dead time and first-order lag of the brake torque after the lever command"
     parameters = (
         EffectParameter("dead_time_s", "s", 0.0, 0.15, 0.0, "delay lever -> brake torque"),

@@ -19,6 +19,7 @@ BIASED_COLUMNS = {
 @register
 class GyroBias(Effect):
     name = "gyro_bias"
+    acts_before_onset = False  # changes nothing in the settled cruise
     description = "constant bias of the trunk y, thigh z and shank z gyroscopes"
     parameters = tuple(
         EffectParameter(name, "rad/s", -0.05, 0.05, 0.0, f"bias added to {column}")

@@ -36,6 +36,7 @@ def deck_z_specific_force(frame, g_mps2: float) -> np.ndarray:
 @register
 class ImuMisalignment(Effect):
     name = "imu_misalignment"
+    acts_before_onset = False  # changes nothing in the settled cruise
     description = "AHRS pitch misalignment: the accelerometer's x axis tilted against the deck"
     parameters = (
         EffectParameter(

@@ -102,6 +102,7 @@ def add_delayed_reflex(builder, plant, rider_info, config, delay_s: float):
 @register
 class NeuromuscularDelay(Effect):
     name = "neuromuscular_delay"
+    acts_before_onset = False  # changes nothing in the settled cruise
     description = "reflex latency: the rider's Table 6 PD acts on the state of delay_s ago"
     parameters = (
         EffectParameter("delay_s", "s", 0.0, 0.15, 0.0, "delay of the reflex (Table 6) PD"),

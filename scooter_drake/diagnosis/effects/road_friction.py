@@ -64,6 +64,7 @@ def write_scaled_tyre(source: Path, level: float) -> Path:
 @register
 class RoadFriction(Effect):
     name = "road_friction"
+    acts_before_onset = False  # changes nothing in the settled cruise
     description = "road friction level: the tyres' peak friction scaled (MF-Tyre LMUX)"
     parameters = (
         EffectParameter("level", "1", 0.3, 1.2, 1.0, "peak friction relative to the tyre file"),

@@ -25,6 +25,7 @@ def body_columns(frame) -> list[str]:
 @register
 class TimeOffset(Effect):
     name = "time_offset"
+    acts_before_onset = False  # changes nothing in the settled cruise
     description = "clock offset of the body (gyro) acquisition system against the vehicle's"
     parameters = (
         EffectParameter(

@@ -248,6 +248,7 @@ def low_speed_mps(plant, tyre, config) -> float:
 @register
 class TyreRelaxation(Effect):
     name = "tyre_relaxation"
+    acts_before_onset = False  # changes nothing in the settled cruise
     description = "longitudinal tyre relaxation: the road force lags the slip over a rolled length"
     parameters = (EffectParameter("sigma_m", "m", 0.0, 0.3, 0.0, "longitudinal relaxation length"),)
     signals = ("ax_deck_mps2", "omega_front_radps", "omega_rear_radps", "pitch_deck_rad")
