@@ -70,6 +70,7 @@ class Diagnosis:
     onsets: str = ""
     laws: list = dataclasses.field(default_factory=list)  # sindy.ResidualLaw per signal
     deletion: pd.DataFrame | None = None  # final check: does each entered effect stay?
+    entered: tuple = ()  # the effects the forward steps let in (chosen: those that stayed)
 
 
 def _split(runs, fit_levels):
@@ -225,7 +226,7 @@ def diagnose(
         remaining.remove(name)
         results_of[name] = results[name]
         augmented = _with_values(augmented, results[name])
-    joint, deletion = None, None
+    joint, deletion, entered = None, None, ()
     if chosen:
         if len(chosen) > 1:
             joint = _joint_refit(model, chosen, augmented, fit, held, noise, present,
@@ -233,6 +234,7 @@ def diagnose(
         else:
             joint = results_of[chosen[0]]
         deletion = deletion_tests(model, joint, fit, held, noise, present, scores, speed_factor)
+        entered = tuple(chosen)
         kept = [n for n in chosen if deletion.set_index("effect").loc[n, "significant"]]
         if kept and kept != chosen:  # refit what stays
             joint = _joint_refit(model, kept, augmented, fit, held, noise, present,
@@ -259,6 +261,7 @@ def diagnose(
         tables=tables,
         joint=joint if len(chosen) > 1 else None,
         deletion=deletion,
+        entered=entered,
         onsets="measured (metadata t_brake_s)" if measured_onsets else "detected and refined",
         laws=laws,
     )
@@ -377,8 +380,9 @@ def _write(d: Diagnosis, out_dir, fit, held, base_fit, base_held, paper_runs, co
         "ratio on the held-out runs, parameters frozen) < -2.",
         "",
     ]
+    entered = d.entered or d.chosen
     for step, table in enumerate(d.tables or [d.table], start=1):
-        on_top = " + ".join(d.chosen[: step - 1]) or "the model"
+        on_top = " + ".join(entered[: step - 1]) or "the model"
         lines += [
             f"### Step {step}: candidates on top of {on_top}",
             "",
