@@ -1119,15 +1119,14 @@ def braking_residual_law(
     cols = list(pick["cols"])
     _, e = fit(cols)
     r2 = 1.0 - float(e @ e) / float(((y - y.mean()) ** 2).sum()) if n > 1 else 0.0
-    best = pick
     return ResidualLaw(
         target=target or f"the {signal} residual",
         unit=unit or "1",
         terms=tuple(terms[c] for c in cols),
-        coef={terms[c]: float(b) for c, b in zip(cols, best["beta"], strict=True)},
+        coef={terms[c]: float(b) for c, b in zip(cols, pick["beta"], strict=True)},
         units=units,
         r2=r2,
-        delta_bic=float(best["bic"]) - empty_bic,
+        delta_bic=float(pick["bic"]) - empty_bic,
         loro_rmse=loro(cols),
         empty_rmse=float(np.sqrt(np.mean(y**2))),
         n=n,
