@@ -25,6 +25,13 @@ heavy, medium and light braking (`scooter_drake/data/paper_peaks.yaml`). Protoco
    set after a first run in which brake actuation, 2 parameters, and the lever rate, 1, fitted
    heavy equally well, 0.765 and 0.769, while their held-out errors were 4.50 and 2.21; with
    the plain lowest-heavy rule of that run brake actuation would be kept.)
+   The fifth candidate is a rider-model change: ``lumbar_compliance`` splits the rigid trunk
+   at a compliant, damped lumbar joint (``sdf/rider_lumbar.sdf``, the trunk peak question);
+   its compliance is searched between kp = 2000 and 20 N m/rad (SEARCH_LOWER);
+5. forward step 2: every other candidate fitted together with the kept effect, from the kept
+   model's optimum with the new effect's parameters at 25, 50 and 75 % of their search box
+   (STEP2_FRACTIONS); the lowest-ranked pair is kept if it ranks below the single effect. The
+   pair with the lumbar joint is printed (table column, figure) whether kept or not.
 
 The lever-rate effect (``lever_rate``, in the effect library): the rider squeezes the lever at a
 finite rate, the same at every level, so S_b rises linearly from 0 at t_b and reaches the level
@@ -39,19 +46,25 @@ Prints the table: for each level and target the measured value, the paper's mode
 the tuned and the augmented model, and the summed eps_u + eps_v for fitting and held-out levels.
 
     python experiments/paper_peaks.py [--evaluations 100] [--effect-evaluations 80]
-                                      [--regularisation 0.1]
+                                      [--regularisation 0.1] [--out paper_peaks]
+    python experiments/paper_peaks.py --plot-only   # redraw the figure from --out/*.yaml
+
+Writes the models' configs (``--out``/*.yaml, loadable by ``scooter-drake simulate``) and the
+figure of their body signals against the measured peaks (``--out``/paper_peaks.png).
 """
 
 import argparse
 import copy
 import dataclasses
+import pathlib
 import time
 
 import numpy as np
 import pandas as pd
 
-from scooter_drake.config import SimulationConfig, model_directory
+from scooter_drake.config import SimulationConfig, dump_config, load_config, model_directory
 from scooter_drake.effects import registry
+from scooter_drake.io import atomic_write
 from scooter_drake.simulate import SimulationDivergedError, cruise_state, simulate_from
 from scooter_drake.targets import features_from_simulation, load_targets, score_targets
 from scooter_drake.tuning.objective import with_braking_level
@@ -62,11 +75,20 @@ from scooter_drake.tuning.solvers import solve
 LEVELS = {"heavy": 1.0, "medium": 0.5, "light": 0.2}
 HELD_OUT = ("medium", "light")
 WINDOW_S = 1.0  # peaks in the first second of braking (targets.features_from_simulation)
-EFFECTS = ("lever_rate", "brake_actuation", "neuromuscular_delay", "tyre_relaxation")
+EFFECTS = (
+    "lever_rate",
+    "brake_actuation",
+    "neuromuscular_delay",
+    "tyre_relaxation",
+    "lumbar_compliance",
+)
 # An effect is ranked by its heavy error + this x its number of parameters and kept if that is
 # below the tuned model's heavy error (a parsimony price, as the 0.1 keep threshold before).
 PARAMETER_PRICE = 0.1
 START_FRACTIONS = (None, 0.3, 0.7)
+# Forward step 2 starts from the kept model's optimum, the new effect's parameters at these
+# fractions of their (log) search box.
+STEP2_FRACTIONS = (0.25, 0.5, 0.75)
 # Penalty added to the heavy error while fitting: REGULARISATION x the sum of squared distances
 # of the posture parameters from their defaults in the unit (log) box, so moving one parameter
 # over its whole range costs 0.1, a tenth of one saturated target term (effect parameters are
@@ -170,18 +192,28 @@ class PeakModel:
         return eps + self.penalty(u)
 
 
+# Search bounds narrower than an effect's own, where its neutral end is another model: the
+# lumbar compliance is searched in log scale between kp = 2000 and 20 N m/rad (compliance 0,
+# the rigid trunk, is the tuned model itself, another plant whose cruise state differs).
+SEARCH_LOWER = {"lumbar_compliance.compliance_rad_per_Nm": 1.0 / 2000.0}
+
+
 def effect_parameters(name: str) -> list[Parameter]:
-    return [
-        Parameter(
-            name=f"{name}.{p.name}",
-            path=f"effects.{name}.{p.name}",
-            lower=p.lower,
-            upper=p.upper,
-            initial=p.neutral,
-            unit=p.unit,
+    out = []
+    for p in registry()[name].parameters:
+        key = f"{name}.{p.name}"
+        lower = SEARCH_LOWER.get(key, p.lower)
+        out.append(
+            Parameter(
+                name=key,
+                path=f"effects.{name}.{p.name}",
+                lower=lower,
+                upper=p.upper,
+                initial=max(p.neutral, lower),
+                unit=p.unit,
+            )
         )
-        for p in registry()[name].parameters
-    ]
+    return out
 
 
 def fit(model: PeakModel, starts, evaluations: int, label: str):
@@ -220,8 +252,120 @@ def spread(model: PeakModel, runs) -> str:
     return "\n".join(lines)
 
 
+def plot_peaks(models: dict, measured, path) -> None:
+    """Body signals of each model (label -> (config, cruise)) in the first second of braking at
+    every level, one row per level, one column per signal; the measured peaks as dotted lines."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from scooter_drake.targets import DEFAULT_TARGET_SIGNALS as PEAK_SIGNALS
+    from scooter_drake.viz import save_figure
+
+    fig, axes = plt.subplots(3, 3, figsize=(12, 8), sharex=True, constrained_layout=True)
+    targets = measured.to_frame()
+    for row, level in enumerate(LEVELS):
+        for number, (label, (config, cruise)) in enumerate(models.items()):
+            t_b = config.maneuver.t_brake_s
+            frame = simulate_from(
+                with_braking_level(config, LEVELS[level]),
+                cruise,
+                end_time_s=t_b + WINDOW_S,
+                strict=False,
+            )
+            for col, signal in enumerate(PEAK_SIGNALS):
+                ax = axes[row, col]
+                ax.plot(frame.time_s - t_b, frame[signal], color=f"C{number}", label=label)
+        for col, signal in enumerate(PEAK_SIGNALS):
+            ax = axes[row, col]
+            rows = targets[(targets.level == level) & (targets.signal == signal)]
+            for value in rows.value:
+                ax.axhline(value, color="k", linestyle=":", linewidth=1)
+            ax.set_ylabel(f"{level}: {signal} [rad/s]", fontsize=8)
+            ax.grid(alpha=0.3)
+    for ax in axes[-1]:
+        ax.set_xlabel("time after braking onset t - t_b [s]")
+    axes[0, 0].legend(fontsize=7, title="dotted: measured peaks", title_fontsize=7)
+    fig.suptitle("Paper's measured peaks (dotted) and the models tuned on heavy braking")
+    save_figure(fig, path)
+    print(f"wrote {path}")
+
+
 def held(score) -> float:
     return float(score.by_level.loc[list(HELD_OUT), "eps"].sum())
+
+
+@dataclasses.dataclass
+class Candidate:
+    """Effects fitted on heavy with the posture: the config, its score, its rank."""
+
+    effects: tuple
+    config: SimulationConfig
+    score: object  # TargetScore on all 18 targets
+    rank: float  # heavy eps + PARAMETER_PRICE x number of effect parameters
+    cruise: object  # SavedState the candidate's runs restart from
+    posture_u: np.ndarray  # the fitted posture parameters, unit box
+
+
+class EffectFitter:
+    """Fits sets of effects on heavy together with the posture parameters (see main)."""
+
+    def __init__(self, base, params, heavy, measured, cruise, starts, prior, args):
+        self.base, self.params, self.heavy, self.measured = base, params, heavy, measured
+        self.cruise, self.starts, self.prior, self.args = cruise, starts, prior, args
+
+    def fit(self, names: tuple, previous: Candidate | None = None) -> Candidate:
+        label = " + ".join(names)
+        config = copy.deepcopy(self.base)
+        effect_params = []
+        for name in names:
+            config.effects[name] = registry()[name].defaults()
+            effect_params += effect_parameters(name)
+        joint = ParameterSet([*self.params, *effect_params])
+        model = PeakModel(config, joint, self.heavy, ("heavy",), self.cruise)
+        n_posture, n_effect = len(self.params), len(effect_params)
+        x0 = np.array(joint.initial, dtype=float)
+        if previous is None:  # step 1: the posture starts, the effect neutral / at 0.3, 0.7
+            with np.errstate(divide="ignore", invalid="ignore"):
+                u0 = model.box.to_u(x0)[n_posture:]
+            unit_start = np.where(np.isfinite(u0) & (u0 >= 0) & (u0 <= 1), u0, 0.5)
+            effect_starts = [
+                np.concatenate([s, unit_start if f is None else np.full(n_effect, f)])
+                for s, f in zip(self.starts, START_FRACTIONS, strict=True)
+            ]
+        else:  # step 2: posture and kept effects where they were fitted, the new one at fractions
+            kept = np.zeros(n_effect, dtype=bool)
+            for i, p in enumerate(effect_params):
+                _, name, param = p.path.split(".")
+                if name in previous.config.effects:
+                    x0[n_posture + i] = previous.config.effects[name][param]
+                    kept[i] = True
+            u0 = model.box.to_u(x0)[n_posture:]
+            effect_starts = [
+                np.concatenate([previous.posture_u, np.where(kept, u0, f)]) for f in STEP2_FRACTIONS
+            ]
+        if any(registry()[name].acts_before_onset for name in names):
+            # another plant or cruise: its own cruise state, settled at the first start (the
+            # static term S holds the cruise posture whatever the gains; checked at the end)
+            model.cruise = cruise_state(model.config_at(effect_starts[0]), lead_s=0.1)
+        model.prior, model.weight = self.prior, self.args.regularisation
+        runs = fit(model, effect_starts, self.args.effect_evaluations, f"effect {label}")
+        print(spread(model, runs))
+        result = min(runs, key=lambda r: r.cost)
+        candidate = model.config_at(result.x)
+        score = PeakModel(candidate, None, self.measured, tuple(LEVELS), model.cruise).score(None)
+        heavy_eps = float(score.by_level.loc["heavy", "eps"])
+        for number, run in enumerate(runs):  # reported, chooses nothing
+            s = PeakModel(model.config_at(run.x), None, self.measured, tuple(LEVELS), model.cruise)
+            print(f"  start {number}: held-out {held(s.score(None, HELD_OUT)):.3f}")
+        rank = heavy_eps + PARAMETER_PRICE * n_effect
+        print(
+            f"  effect {label}: heavy {heavy_eps:.3f}, held-out {held(score):.3f}, rank "
+            f"{rank:.3f} (heavy + {PARAMETER_PRICE} x {n_effect})",
+            flush=True,
+        )
+        return Candidate(names, candidate, score, rank, model.cruise, result.x[:n_posture])
 
 
 def main() -> None:
@@ -237,7 +381,25 @@ def main() -> None:
     parser.add_argument(
         "--parameters", default=str(model_directory() / "tuning_posture_joint_parameters.yaml")
     )
+    parser.add_argument(
+        "--out", default="paper_peaks", help="directory for the models' configs and the figure"
+    )
+    parser.add_argument(
+        "--plot-only",
+        action="store_true",
+        help="only redraw the figure from the configs of an earlier run in --out",
+    )
     args = parser.parse_args()
+    out = pathlib.Path(args.out)
+    if args.plot_only:
+        models = {}
+        for path in sorted(out.glob("*.yaml")):
+            config = load_config(path)
+            models[path.stem] = (config, cruise_state(config, lead_s=0.1))
+        if not models:
+            raise SystemExit(f"--plot-only: no *.yaml model configs in {out}")
+        plot_peaks(models, load_targets("measured"), out / "paper_peaks.png")
+        return
     start = time.perf_counter()
     measured = load_targets("measured")
     paper = load_targets("paper_model")
@@ -279,38 +441,29 @@ def main() -> None:
 
     # ---- effects, each fitted on heavy together with the posture parameters -----------------
     heavy_tuned = float(tuned_score.by_level.loc["heavy", "eps"])
-    augmented, augmented_score, chosen, best_rank = tuned, tuned_score, None, heavy_tuned
-    for name in EFFECTS:
-        with_effect = copy.deepcopy(tuning_base)
-        with_effect.effects[name] = registry()[name].defaults()
-        joint = ParameterSet([*params, *effect_parameters(name)])
-        model = PeakModel(
-            with_effect, joint, heavy_targets, ("heavy",), cruise, u_default, args.regularisation
-        )
-        n_effect = len(joint) - len(params)
-        neutral = model.box.to_u(joint.initial)[len(params) :]
-        effect_starts = [
-            np.concatenate([s, neutral if f is None else np.full(n_effect, f)])
-            for s, f in zip(starts, START_FRACTIONS, strict=True)
-        ]
-        effect_runs = fit(model, effect_starts, args.effect_evaluations, f"effect {name}")
-        print(spread(model, effect_runs))
-        result = min(effect_runs, key=lambda r: r.cost)
-        candidate = model.config_at(result.x)
-        score = PeakModel(candidate, None, measured, tuple(LEVELS), cruise).score(None)
-        heavy_eps = float(score.by_level.loc["heavy", "eps"])
-        for number, run in enumerate(effect_runs):  # reported, chooses nothing
-            s = PeakModel(model.config_at(run.x), None, measured, tuple(LEVELS), cruise)
-            print(f"  start {number}: held-out {held(s.score(None, HELD_OUT)):.3f}")
-        print(
-            f"  effect {name}: heavy {heavy_eps:.3f} (tuned {heavy_tuned:.3f}), "
-            f"held-out {held(score):.3f} (tuned {held(tuned_score):.3f})",
-            flush=True,
-        )
-        rank = heavy_eps + PARAMETER_PRICE * n_effect
-        print(f"  effect {name}: rank {rank:.3f} (heavy + {PARAMETER_PRICE} x {n_effect})")
-        if rank < best_rank:
-            augmented, augmented_score, chosen, best_rank = candidate, score, name, rank
+    fitter = EffectFitter(
+        tuning_base, params, heavy_targets, measured, cruise, starts, u_default, args
+    )
+    step1 = {name: fitter.fit((name,)) for name in EFFECTS}
+    kept, best = (), Candidate((), tuned, tuned_score, heavy_tuned, None, best.x)
+    for name, candidate in step1.items():
+        if candidate.rank < best.rank:
+            kept, best = (name,), candidate
+    # forward step 2: every other effect fitted together with the kept one (STEP2_FRACTIONS
+    # starts); the lowest-ranked pair is kept if it ranks below the single effect
+    pairs = {}
+    if kept:
+        single = best
+        for name in step1:
+            if name in kept:
+                continue
+            pairs[name] = pair = fitter.fit((*single.effects, name), previous=single)
+            if pair.rank < best.rank:
+                best = pair
+        kept = best.effects  # at most two effects
+    augmented, augmented_score = best.config, best.score
+    chosen = " + ".join(kept) or None
+    print(f"kept: {chosen or 'none'} (rank {best.rank:.3f}, tuned heavy {heavy_tuned:.3f})")
 
     def values(frame, column):
         return frame.set_index(["level", "signal", "statistic"])[column]
@@ -324,6 +477,10 @@ def main() -> None:
             f"augmented ({chosen or 'none'})": values(augmented_score.table, "predicted"),
         }
     )
+    # the trunk question (issue part 3): the lumbar joint with the kept effect, kept or not
+    trunk = pairs.get("lumbar_compliance")
+    if trunk is not None and trunk is not best:
+        table[" + ".join(trunk.effects) + " (not kept)"] = values(trunk.score.table, "predicted")
     pd.set_option("display.width", 160)
     table = table.loc[[key for level in LEVELS for key in table.index if key[0] == level]]
     print(table.round(3).to_string())
@@ -335,6 +492,9 @@ def main() -> None:
             "augmented (heavy only)": augmented_score.by_level["eps"],
         }
     )
+    if trunk is not None and trunk is not best:
+        summary[" + ".join(trunk.effects) + " (heavy only, not kept)"] = trunk.score.by_level["eps"]
+        print(f"{' + '.join(trunk.effects)}: {trunk.config.effects}")
     summary.loc["held-out (medium + light)"] = summary.loc[list(HELD_OUT)].sum()
     summary.loc["all 18"] = summary.loc[list(LEVELS)].sum()
     print(summary.round(3).to_string())
@@ -346,12 +506,23 @@ def main() -> None:
         f"{augmented.model.rider_arm_extra_stiffness_Nm_per_rad:.4g}, damping "
         f"{augmented.model.rider_extra_damping_s:.4g} s; effects {augmented.effects}"
     )
+    for pair in pairs.values():
+        label = " + ".join(pair.effects)
+        print(f"step 2 {label}: rank {pair.rank:.3f}, held-out {held(pair.score):.3f}")
     # check: the augmented model restarted from its own cruise state instead of the default's
     own = PeakModel(augmented, None, measured, tuple(LEVELS)).score(None)
     print(
         f"check, augmented from its own cruise state: heavy "
         f"{own.by_level.loc['heavy', 'eps']:.3f}, held-out {held(own):.3f}, all 18 {own.total:.3f}"
     )
+    models = {"tuned": (tuned, cruise), f"augmented ({chosen or 'none'})": (augmented, best.cruise)}
+    if trunk is not None and trunk is not best:
+        models[" + ".join(trunk.effects)] = (trunk.config, trunk.cruise)
+    for number, (label, (config, _)) in enumerate(models.items()):  # loadable by simulate
+        name = f"{number}_" + "".join(c if c.isalnum() else "_" for c in label).strip("_")
+        with atomic_write(out / f"{name}.yaml") as handle:
+            handle.write(dump_config(config))
+    plot_peaks(models, measured, out / "paper_peaks.png")
     print(f"wall {time.perf_counter() - start:.0f} s")
 
 

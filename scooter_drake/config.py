@@ -54,7 +54,12 @@ TUNED_RIDER_DOFS = (
     "shoulder_rotation",
 )
 
-# Every rider DoF, side-less (sdf/rider.sdf joints without the right_/left_ prefix).
+# DoFs of the lumbar variant sdf/rider_lumbar.sdf only (effect lumbar_compliance); their gains
+# may be given in rider_gains as well.
+LUMBAR_DOFS = ("lumbar_flexion",)
+
+# Every rider DoF, side-less (sdf/rider.sdf joints without the right_/left_ prefix; the last,
+# lumbar_flexion, exists only in the variant sdf/rider_lumbar.sdf).
 RIDER_DOFS = (
     "neck_flexion",
     "neck_lateral_flexion",
@@ -73,6 +78,7 @@ RIDER_DOFS = (
     "elbow_rotation",
     "wrist_deviation",
     "wrist_flexion",
+    *LUMBAR_DOFS,
 )
 
 
@@ -124,6 +130,7 @@ class ModelConfig:
     # PD gains of the DoFs the paper tunes, both sides: {dof: [kp N m/rad, kd N m s/rad]};
     # default Table 6. These are the tuning's decision variables (paths
     # model.rider_gains.<dof>.0 for kp and .1 for kd); the extra stiffness above adds to them.
+    # Also accepts lumbar_flexion (LUMBAR_DOFS), for the lumbar variant of the rider.
     rider_gains: dict[str, list[float]] = dataclasses.field(default_factory=default_rider_gains)
 
     def __post_init__(self):
@@ -134,9 +141,10 @@ class ModelConfig:
                 f"model rider_contact = {self.rider_contact!r}: expected 'point' or 'hydroelastic'"
             )
         for dof, pair in self.rider_gains.items():
-            if dof not in TUNED_RIDER_DOFS:
+            if dof not in TUNED_RIDER_DOFS + LUMBAR_DOFS:
                 raise ValueError(
-                    f"model rider_gains: unknown DoF {dof!r}; expected one of {TUNED_RIDER_DOFS}"
+                    f"model rider_gains: unknown DoF {dof!r}; expected one of "
+                    f"{TUNED_RIDER_DOFS + LUMBAR_DOFS}"
                 )
             if len(pair) != 2 or not all(math.isfinite(v) and v >= 0 for v in pair):
                 raise ValueError(f"model rider_gains.{dof} = {pair!r}: expected [kp >= 0, kd >= 0]")

@@ -62,6 +62,9 @@ class Effect:
     # ...): the diagnosis then restarts every evaluation from one shared cruise state. True (the
     # safe default) re-settles the cruise with the effect on before each braking run.
     acts_before_onset: ClassVar[bool] = True
+    # False for effects the diagnosis offers only when named (``candidates``): rider-model
+    # changes whose every evaluation re-settles its own cruise (see lumbar_compliance).
+    offered_by_default: ClassVar[bool] = True
 
     def configure(self, config, values: dict):
         return config
@@ -121,6 +124,11 @@ def registry() -> dict[str, type[Effect]]:
     """All registered effects (importing the candidate package first)."""
     importlib.import_module(EFFECTS_PACKAGE)
     return dict(_REGISTRY)
+
+
+def default_candidates() -> list[str]:
+    """Names of the effects the diagnosis offers when no candidates are named, sorted."""
+    return sorted(name for name, cls in registry().items() if cls.offered_by_default)
 
 
 def active_effects(config) -> list[tuple[Effect, dict[str, float]]]:

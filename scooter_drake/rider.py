@@ -21,8 +21,9 @@ under the handlebar grips (x_D = x_grip - 0.429 m), with the sole frame's axes a
 Degrees of freedom: Drake counts 5 (scooter) + 6 (floating trunk) + 31 (revolute rider DoFs) =
 42 generalized velocities. Each hand-handlebar revolute is two ball constraints = 6 scalar
 equations of which 5 are independent (the distance between the two points along the common axis
-is fixed on both bodies already), so 42 - 2 x 5 = 32 DoF, the paper's count. SAP treats the
-redundant equation by its regularisation. Foot-deck contact is unilateral and removes no DoF.
+is fixed on both bodies already), so 42 - 2 x 5 = 32 DoF, the paper's count (33 with the lumbar
+variant sdf/rider_lumbar.sdf). SAP treats the redundant equation by its regularisation.
+Foot-deck contact is unilateral and removes no DoF.
 """
 
 from __future__ import annotations
@@ -100,7 +101,7 @@ def reference_kinematics(sdf_path: str | None = None):
     """
     plant = rg._build_plant(sdf_path)
     ctx = plant.CreateDefaultContext()
-    rg.set_posture(plant, ctx, rg.reference_posture())
+    rg.set_posture(plant, ctx, rg.reference_posture(lumbar=plant.HasJointNamed("lumbar_flexion")))
     X_WR = plant.GetFrameByName("right_sole").CalcPoseInWorld(ctx)
     X_WL = plant.GetFrameByName("left_sole").CalcPoseInWorld(ctx)
     X_WS = RigidTransform(X_WR.rotation(), 0.5 * (X_WR.translation() + X_WL.translation()))
@@ -262,7 +263,8 @@ def add_anatomical_rider(plant: MultibodyPlant, parser, config, scooter) -> Ride
         hand_points[side] = pairs
 
     params = rg.load_rider_params(resolve_model_path(config.model.rider_params))
-    q0 = rg.reference_posture(params)
+    q0 = rg.reference_posture(params, lumbar=plant.HasJointNamed("lumbar_flexion", rider))
+    _check_dofs_exist(config, q0, sdf_path)
     extra = extra_stiffness(config, q0)
     gains = {}
     for name in q0:
@@ -297,6 +299,24 @@ def add_anatomical_rider(plant: MultibodyPlant, parser, config, scooter) -> Ride
         pd_mode=pd_mode,
         extra_stiffness=extra,
     )
+
+
+def _check_dofs_exist(config, q0, sdf_path) -> None:
+    """Every DoF the config gives gains or stiffness for exists in the rider model (a
+    lumbar_flexion entry with the rigid-trunk rider.sdf would otherwise be ignored silently)."""
+    present = {name.removeprefix("right_").removeprefix("left_") for name in q0}
+    m = config.model
+    for field, mapping in (
+        ("rider_gains", m.rider_gains),
+        ("rider_extra_stiffness_by_joint_Nm_per_rad", m.rider_extra_stiffness_by_joint_Nm_per_rad),
+        ("rider_extra_damping_by_joint_s", m.rider_extra_damping_by_joint_s),
+    ):
+        for dof in mapping:
+            if dof not in present:
+                raise ValueError(
+                    f"model {field}.{dof} = {mapping[dof]!r}: the rider model {sdf_path} has no "
+                    f"joint {dof!r} (lumbar_flexion exists only in rider_lumbar.sdf)"
+                )
 
 
 def extra_stiffness(config, q0) -> dict:

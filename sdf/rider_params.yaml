@@ -25,6 +25,7 @@ reference_posture_deg:
   elbow_rotation: 61.3      # q_y, rotation about the forearm axis, + = supination
   wrist_deviation: -7.9     # q_x, rotation about the lateral axis of the neutral pose
   wrist_flexion: 40.9       # q_y, rotation about the antero-posterior axis of the neutral pose
+  lumbar_flexion: 0.0       # only sdf/rider_lumbar.sdf (not in Table 5: the paper's rigid trunk)
 
 # Table 5 "Grip": the hand-handlebar revolute (not a rider DoF; y axis of frames *_grip) [deg]
 grip_angle_deg: 16.7
@@ -67,3 +68,7 @@ gains:
   left_elbow_rotation: {kp: 0.13, kd: 0.015, source: "default 2 Hz, zeta 0.7, I = 0.000836 kg m^2"}
   left_wrist_deviation: {kp: 0.044, kd: 0.005, source: "default 2 Hz, zeta 0.7, I = 0.000282 kg m^2"}
   left_wrist_flexion: {kp: 0.058, kd: 0.0064, source: "default 2 Hz, zeta 0.7, I = 0.000365 kg m^2"}
+  # only in sdf/rider_lumbar.sdf; I = the upper body (trunk, head, arms, 41.0 kg, CoM 0.27 m
+  # above the joint) about the lumbar axis at the Table 5 posture, not the mass-matrix diagonal
+  # (with the upper trunk as the floating base that would be the pelvis and legs)
+  lumbar_flexion: {kp: 780, kd: 87, source: "default 2 Hz, zeta 0.7, I = 4.94 kg m^2 (upper body)"}

@@ -57,6 +57,7 @@ LIBRARY = (
     "gyro_bias",
     "time_offset",
     "lever_rate",
+    "lumbar_compliance",
 )
 
 

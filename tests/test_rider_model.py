@@ -227,7 +227,7 @@ def test_grips_in_reference_posture(plant):
 
 def test_params_cover_every_dof():
     params = rg.load_rider_params()
-    assert set(params.gains) == set(rg.dof_names())
+    assert set(params.gains) == set(rg.dof_names(lumbar=True))
     assert params.gains["right_shoulder_abduction"].kp == pytest.approx(21.274)
     assert params.gains["left_knee_flexion"].kd == pytest.approx(0.006)
     assert params.grip_angle_deg == pytest.approx(16.7)

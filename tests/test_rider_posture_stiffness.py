@@ -78,9 +78,13 @@ def test_per_dof_entries_override_the_group_values(default_gains):
 
 def test_per_dof_entries_are_validated():
     config = anatomical()
-    config.model.rider_extra_stiffness_by_joint_Nm_per_rad = {"lumbar_flexion": 10.0}
-    with pytest.raises(ValueError, match="unknown DoF 'lumbar_flexion'"):
+    config.model.rider_extra_stiffness_by_joint_Nm_per_rad = {"spine_twist": 10.0}
+    with pytest.raises(ValueError, match="unknown DoF 'spine_twist'"):
         validate(config)
+    # a DoF of the lumbar variant only (sdf/rider_lumbar.sdf), given for the rigid rider.sdf
+    config.model.rider_extra_stiffness_by_joint_Nm_per_rad = {"lumbar_flexion": 10.0}
+    with pytest.raises(ValueError, match="lumbar_flexion = 10.0.*has no joint"):
+        MakeScooterDiagram(config)
     config = anatomical()
     config.model.rider_extra_damping_by_joint_s = {"knee_flexion": -0.01}
     with pytest.raises(ValueError, match="knee_flexion"):

@@ -47,7 +47,7 @@ import numpy as np
 import pandas as pd
 
 from scooter_drake.config import SimulationConfig
-from scooter_drake.effects import registry
+from scooter_drake.effects import default_candidates, registry
 from scooter_drake.tuning.objective import PreparedRun, with_braking_level
 from scooter_drake.tuning.parameters import Parameter, ParameterSet
 
@@ -402,7 +402,7 @@ def rank_candidates(
     all_runs = fit_runs + held_out_runs
     signals = tuple(s for s in signals if all(s in r.data for r in all_runs))
     noise = noise or NoiseFloor.from_runs(all_runs, signals)
-    candidates = list(candidates or sorted(registry()))
+    candidates = list(candidates or default_candidates())
     base_model = EffectModel(base, (), None, fit_runs, noise, signals)
     if speed_factor is not None:  # measured once by the caller (EffectModel.match_speeds)
         base_model._speed_factor = dict(speed_factor)

@@ -39,7 +39,7 @@ from scooter_drake.diagnosis.attribution import (  # noqa: E402
     rank_candidates,
     refine_onsets,
 )
-from scooter_drake.effects import registry  # noqa: E402
+from scooter_drake.effects import default_candidates  # noqa: E402
 from scooter_drake.io import atomic_write, write_frame  # noqa: E402
 from scooter_drake.runs import read_dataset  # noqa: E402
 from scooter_drake.tuning.objective import prepare_run  # noqa: E402
@@ -198,7 +198,7 @@ def diagnose(
         matcher = EffectModel(model, (), None, tuple(fit), noise, tuple(present))
         matcher.match_speeds(runs)
         speed_factor = dict(matcher._speed_factor)
-    remaining = list(candidates or sorted(registry()))
+    remaining = list(candidates or default_candidates())
     tables, chosen = [], []
     augmented = copy.deepcopy(model)
     scores, results_of = None, {}

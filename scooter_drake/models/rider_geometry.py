@@ -399,9 +399,67 @@ def _joint_specs() -> list[JointSpec]:
 
 JOINTS: list[JointSpec] = _joint_specs()
 
+# --------------------------------------------------------------------------------------------
+# Optional lumbar joint (not in the paper; sdf/rider_lumbar.sdf). The paper's trunk is one rigid
+# segment from the hips to the neck. The variant splits it at the lumbar spine into a *pelvis*
+# (the Table 4 pelvis ellipsoid, carrying the hips) and the upper *trunk* (core + chest, carrying
+# neck and shoulders and the trunk gyroscope), joined by one sagittal revolute, lumbar_flexion.
+# The joint centre is an assumption, not a Table 4 value: L4/L5, 0.10 m above the hip centres
+# on the trunk's axis (about 6 % of stature above the hip joints in adult anthropometry). The
+# upper trunk stays the floating base (lumbar parent = trunk, child = pelvis), so the placement
+# and the hand loops are unchanged.
+# --------------------------------------------------------------------------------------------
 
-def dof_names() -> list[str]:
-    return [d.name for j in JOINTS for d in j.dofs]
+LUMBAR_CENTRE = (-0.23, 0.0, 1.02)
+LUMBAR_SHAPES = ("pelvis_ellipsoid",)  # Table 4 shapes that move to the pelvis link
+
+
+def _lumbar_joint_specs() -> list[JointSpec]:
+    lumbar = JointSpec(
+        "lumbar",
+        "revolute",
+        "trunk",
+        "pelvis",
+        LUMBAR_CENTRE,
+        (
+            Dof(
+                "lumbar_flexion",
+                (0, -1, 0),
+                "(not in Table 5)",
+                "trunk flexion (upper body bends forward over the pelvis)",
+            ),
+        ),
+    )
+    out = [lumbar]
+    for j in JOINTS:
+        if j.parent == "trunk" and j.name.endswith("_hip"):
+            j = JointSpec(j.name, j.kind, "pelvis", j.child, j.centre, j.dofs)
+        out.append(j)
+    return out
+
+
+LUMBAR_JOINTS: list[JointSpec] = _lumbar_joint_specs()
+
+
+def joints(lumbar: bool = False) -> list[JointSpec]:
+    """The rider's joints: the paper's 13, or with the lumbar joint (14, hips on the pelvis)."""
+    return LUMBAR_JOINTS if lumbar else JOINTS
+
+
+def shapes(lumbar: bool = False) -> list[Shape]:
+    """Table 4 shapes with their links (the pelvis ellipsoid on the pelvis link if lumbar)."""
+    if not lumbar:
+        return SHAPES
+    return [
+        Shape(s.name, "pelvis", s.kind, s.dims, s.centre, s.table_row)
+        if s.name in LUMBAR_SHAPES
+        else s
+        for s in SHAPES
+    ]
+
+
+def dof_names(lumbar: bool = False) -> list[str]:
+    return [d.name for j in joints(lumbar) for d in j.dofs]
 
 
 # --------------------------------------------------------------------------------------------
@@ -448,11 +506,12 @@ def load_rider_params(path: str | pathlib.Path | None = None) -> RiderParams:
     return yaml_load_typed(schema=RiderParams, filename=str(path))
 
 
-def reference_posture(params: RiderParams | None = None) -> dict[str, float]:
-    """Table 5 posture: {SDF joint name: angle [rad]} for all 31 rider DoFs."""
+def reference_posture(params: RiderParams | None = None, lumbar: bool = False) -> dict[str, float]:
+    """Table 5 posture: {SDF joint name: angle [rad]} for all 31 rider DoFs (32 with the lumbar
+    joint, whose reference angle is the YAML's lumbar_flexion, 0: the Table 5 trunk)."""
     params = load_rider_params() if params is None else params
     out: dict[str, float] = {}
-    for name in dof_names():
+    for name in dof_names(lumbar):
         key = name.removeprefix("right_").removeprefix("left_")
         out[name] = math.radians(params.reference_posture_deg.get(key, 0.0))
     return out
