@@ -31,7 +31,10 @@ heavy, medium and light braking (`scooter_drake/data/paper_peaks.yaml`). Protoco
 5. forward step 2: every other candidate fitted together with the kept effect, from the kept
    model's optimum with the new effect's parameters at 25, 50 and 75 % of their search box
    (STEP2_FRACTIONS); the lowest-ranked pair is kept if it ranks below the single effect. The
-   pair with the lumbar joint is printed (table column, figure) whether kept or not.
+   lumbar compliance is profiled instead (PROFILED, ``EffectFitter.profile``): fixed in turn
+   at those fractions of its log box, the rest fitted from the kept optimum, the lowest heavy
+   error wins (it counts as a parameter in the rank). The pair with the lumbar joint is
+   printed (table column, figure) whether kept or not.
 
 The lever-rate effect (``lever_rate``, in the effect library): the rider squeezes the lever at a
 finite rate, the same at every level, so S_b rises linearly from 0 at t_b and reaches the level
@@ -86,6 +89,9 @@ EFFECTS = (
 # below the tuned model's heavy error (a parsimony price, as the 0.1 keep threshold before).
 PARAMETER_PRICE = 0.1
 START_FRACTIONS = (None, 0.3, 0.7)
+# Effect parameters profiled in step 2 instead of fitted (EffectFitter.profile): the lumbar
+# compliance spans two decades, and one BOBYQA run from the kept optimum stays in its basin.
+PROFILED = {"lumbar_compliance": "lumbar_compliance.compliance_rad_per_Nm"}
 # Forward step 2 starts from the kept model's optimum, the new effect's parameters at these
 # fractions of their (log) search box.
 STEP2_FRACTIONS = (0.25, 0.5, 0.75)
@@ -315,13 +321,35 @@ class EffectFitter:
         self.base, self.params, self.heavy, self.measured = base, params, heavy, measured
         self.cruise, self.starts, self.prior, self.args = cruise, starts, prior, args
 
-    def fit(self, names: tuple, previous: Candidate | None = None) -> Candidate:
+    def profile(self, names: tuple, previous: Candidate, key: str) -> Candidate:
+        """Step 2 with the effect parameter ``key`` profiled: fixed in turn at STEP2_FRACTIONS of
+        its log search box, everything else fitted on heavy from the kept model's optimum (one
+        start, the new effect's other parameters neutral); the lowest heavy error wins. For a
+        parameter spanning decades, where one BOBYQA trust region does not reach across."""
+        (p,) = [p for name in names for p in effect_parameters(name) if p.name == key]
+        best = None
+        for f in STEP2_FRACTIONS:
+            value = float(np.exp(np.log(p.lower) + f * np.log(p.upper / p.lower)))
+            candidate = self.fit(names, previous, fixed={key: value})
+            print(f"  profile {key} = {value:.4g} {p.unit}: rank {candidate.rank:.3f}")
+            if best is None or candidate.rank < best.rank:
+                best = candidate
+        return best
+
+    def fit(
+        self, names: tuple, previous: Candidate | None = None, fixed: dict | None = None
+    ) -> Candidate:
         label = " + ".join(names)
+        fixed = fixed or {}
         config = copy.deepcopy(self.base)
         effect_params = []
         for name in names:
             config.effects[name] = registry()[name].defaults()
-            effect_params += effect_parameters(name)
+            for p in effect_parameters(name):
+                if p.name in fixed:
+                    config.effects[name][p.name.split(".", 1)[1]] = fixed[p.name]
+                else:
+                    effect_params.append(p)
         joint = ParameterSet([*self.params, *effect_params])
         model = PeakModel(config, joint, self.heavy, ("heavy",), self.cruise)
         n_posture, n_effect = len(self.params), len(effect_params)
@@ -341,10 +369,16 @@ class EffectFitter:
                 if name in previous.config.effects:
                     x0[n_posture + i] = previous.config.effects[name][param]
                     kept[i] = True
-            u0 = model.box.to_u(x0)[n_posture:]
-            effect_starts = [
-                np.concatenate([previous.posture_u, np.where(kept, u0, f)]) for f in STEP2_FRACTIONS
-            ]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                u0 = model.box.to_u(x0)[n_posture:]
+            if fixed:  # profile: one start, the new effect's free parameters neutral
+                neutral = np.where(np.isfinite(u0) & (u0 >= 0) & (u0 <= 1), u0, 0.5)
+                effect_starts = [np.concatenate([previous.posture_u, neutral])]
+            else:
+                effect_starts = [
+                    np.concatenate([previous.posture_u, np.where(kept, u0, f)])
+                    for f in STEP2_FRACTIONS
+                ]
         if any(registry()[name].acts_before_onset for name in names):
             # another plant or cruise: its own cruise state, settled at the first start (the
             # static term S holds the cruise posture whatever the gains; checked at the end)
@@ -359,10 +393,10 @@ class EffectFitter:
         for number, run in enumerate(runs):  # reported, chooses nothing
             s = PeakModel(model.config_at(run.x), None, self.measured, tuple(LEVELS), model.cruise)
             print(f"  start {number}: held-out {held(s.score(None, HELD_OUT)):.3f}")
-        rank = heavy_eps + PARAMETER_PRICE * n_effect
+        rank = heavy_eps + PARAMETER_PRICE * (n_effect + len(fixed))  # a profiled one counts
         print(
             f"  effect {label}: heavy {heavy_eps:.3f}, held-out {held(score):.3f}, rank "
-            f"{rank:.3f} (heavy + {PARAMETER_PRICE} x {n_effect})",
+            f"{rank:.3f} (heavy + {PARAMETER_PRICE} x {n_effect + len(fixed)})",
             flush=True,
         )
         return Candidate(names, candidate, score, rank, model.cruise, result.x[:n_posture])
@@ -457,7 +491,12 @@ def main() -> None:
         for name in step1:
             if name in kept:
                 continue
-            pairs[name] = pair = fitter.fit((*single.effects, name), previous=single)
+            names = (*single.effects, name)
+            if name in PROFILED:
+                pair = fitter.profile(names, single, PROFILED[name])
+            else:
+                pair = fitter.fit(names, previous=single)
+            pairs[name] = pair
             if pair.rank < best.rank:
                 best = pair
         kept = best.effects  # at most two effects

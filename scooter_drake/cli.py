@@ -111,7 +111,9 @@ def build_parser() -> argparse.ArgumentParser:
     diagnose.add_argument("--model", type=Path, help="(tuned) model YAML (default parameters)")
     diagnose.add_argument("--out", type=Path, default=Path("diagnosis"), help="report folder")
     diagnose.add_argument("--fit-levels", nargs="+", default=["heavy"], help="levels fitted on")
-    diagnose.add_argument("--candidates", nargs="+", help="effects to try (default: all)")
+    diagnose.add_argument(
+        "--candidates", nargs="+", help="effects to try (default: all but lumbar_compliance)"
+    )
     diagnose.add_argument("--workers", type=int, default=2, help="parallel processes")
     diagnose.add_argument(
         "--max-effects", type=int, default=2, help="forward-selection steps (effects to add)"
