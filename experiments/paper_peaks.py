@@ -126,6 +126,13 @@ class LogBox:
             log = np.log(x / self.lower) / np.log(self.upper / self.lower)
         return np.where(self.log, log, lin)
 
+    def to_u_inside(self, x):
+        """to_u, with 0.5 (mid-box) where x lies outside the box (e.g. a neutral value 0 of a
+        log-scale parameter)."""
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = self.to_u(x)
+        return np.where(np.isfinite(u) & (u >= 0) & (u <= 1), u, 0.5)
+
     def unit_set(self, u0) -> ParameterSet:
         return ParameterSet(
             [
@@ -329,7 +336,7 @@ class EffectFitter:
         (p,) = [p for name in names for p in effect_parameters(name) if p.name == key]
         best = None
         for f in STEP2_FRACTIONS:
-            value = float(np.exp(np.log(p.lower) + f * np.log(p.upper / p.lower)))
+            value = float(LogBox(ParameterSet([p])).to_x([f])[0])
             candidate = self.fit(names, previous, fixed={key: value})
             print(f"  profile {key} = {value:.4g} {p.unit}: rank {candidate.rank:.3f}")
             if best is None or candidate.rank < best.rank:
@@ -355,9 +362,7 @@ class EffectFitter:
         n_posture, n_effect = len(self.params), len(effect_params)
         x0 = np.array(joint.initial, dtype=float)
         if previous is None:  # step 1: the posture starts, the effect neutral / at 0.3, 0.7
-            with np.errstate(divide="ignore", invalid="ignore"):
-                u0 = model.box.to_u(x0)[n_posture:]
-            unit_start = np.where(np.isfinite(u0) & (u0 >= 0) & (u0 <= 1), u0, 0.5)
+            unit_start = model.box.to_u_inside(x0)[n_posture:]
             effect_starts = [
                 np.concatenate([s, unit_start if f is None else np.full(n_effect, f)])
                 for s, f in zip(self.starts, START_FRACTIONS, strict=True)
@@ -369,11 +374,9 @@ class EffectFitter:
                 if name in previous.config.effects:
                     x0[n_posture + i] = previous.config.effects[name][param]
                     kept[i] = True
-            with np.errstate(divide="ignore", invalid="ignore"):
-                u0 = model.box.to_u(x0)[n_posture:]
+            u0 = model.box.to_u_inside(x0)[n_posture:]
             if fixed:  # profile: one start, the new effect's free parameters neutral
-                neutral = np.where(np.isfinite(u0) & (u0 >= 0) & (u0 <= 1), u0, 0.5)
-                effect_starts = [np.concatenate([previous.posture_u, neutral])]
+                effect_starts = [np.concatenate([previous.posture_u, u0])]
             else:
                 effect_starts = [
                     np.concatenate([previous.posture_u, np.where(kept, u0, f)])
