@@ -28,13 +28,15 @@ heavy, medium and light braking (`scooter_drake/data/paper_peaks.yaml`). Protoco
    The fifth candidate is a rider-model change: ``lumbar_compliance`` splits the rigid trunk
    at a compliant, damped lumbar joint (``sdf/rider_lumbar.sdf``, the trunk peak question);
    its compliance is searched between kp = 2000 and 20 N m/rad (SEARCH_LOWER);
-5. forward step 2: every other candidate fitted together with the kept effect, from the kept
-   model's optimum with the new effect's parameters at 25, 50 and 75 % of their search box
-   (STEP2_FRACTIONS); the lowest-ranked pair is kept if it ranks below the single effect. The
-   lumbar compliance is profiled instead (PROFILED, ``EffectFitter.profile``): fixed in turn
-   at those fractions of its log box, the rest fitted from the kept optimum, the lowest heavy
-   error wins (it counts as a parameter in the rank). The pair with the lumbar joint is
-   printed (table column, figure) whether kept or not.
+5. forward selection: in each further step every effect not yet kept is fitted together with
+   the kept ones, from the kept model's optimum with the new effect's parameters at 25, 50
+   and 75 % of their search box (STEP2_FRACTIONS); the lowest-ranked set is kept if it ranks
+   below the kept one, and the steps stop when none does. The lumbar compliance is profiled
+   instead (PROFILED, ``EffectFitter.profile``): fixed in turn at PROFILE_FRACTIONS of its log
+   box, the rest fitted from the kept optimum, the lowest heavy error wins (it counts as a
+   parameter in the rank). Its damping ratio is not fitted (NOT_FITTED): it stays at 0.7, the
+   damping ratio of every rider DoF the paper does not give. The best set with the lumbar
+   joint is printed (table column, figure) whether kept or not.
 
 The lever-rate effect (``lever_rate``, in the effect library): the rider squeezes the lever at a
 finite rate, the same at every level, so S_b rises linearly from 0 at t_b and reaches the level
@@ -51,9 +53,11 @@ the tuned and the augmented model, and the summed eps_u + eps_v for fitting and 
     python experiments/paper_peaks.py [--evaluations 100] [--effect-evaluations 80]
                                       [--regularisation 0.1] [--out paper_peaks]
     python experiments/paper_peaks.py --plot-only   # redraw the figure from --out/*.yaml
+                                                    # (and print the settling check)
 
 Writes the models' configs (``--out``/*.yaml, loadable by ``scooter-drake simulate``) and the
-figure of their body signals against the measured peaks (``--out``/paper_peaks.png).
+figure of their body signals against the measured peaks (``--out``/paper_peaks.png), and
+prints a settling check of each model braking to standstill (``settling_check``).
 """
 
 import argparse
@@ -92,6 +96,15 @@ START_FRACTIONS = (None, 0.3, 0.7)
 # Effect parameters profiled in step 2 instead of fitted (EffectFitter.profile): the lumbar
 # compliance spans two decades, and one BOBYQA run from the kept optimum stays in its basin.
 PROFILED = {"lumbar_compliance": "lumbar_compliance.compliance_rad_per_Nm"}
+# ... at these fractions of its log search box (kp = 1120 ... 36 N m/rad, 0.25 decades apart).
+PROFILE_FRACTIONS = tuple(np.arange(1, 8) / 8.0)
+# Effect parameters held at their neutral value instead of fitted, with the reason. The 6 heavy
+# peaks do not identify the lumbar damping ratio: in session 3's fits it ended anywhere in
+# 0.04 .. 1.2 at heavy errors within 0.02 of each other. It gets the rule of every rider DoF
+# without a Table 6 gain (sdf/rider_params.yaml: 2 Hz, zeta 0.7).
+NOT_FITTED = {
+    "lumbar_compliance.damping_ratio": "0.7, the damping ratio of the rider's default gains",
+}
 # Forward step 2 starts from the kept model's optimum, the new effect's parameters at these
 # fractions of their (log) search box.
 STEP2_FRACTIONS = (0.25, 0.5, 0.75)
@@ -215,6 +228,8 @@ def effect_parameters(name: str) -> list[Parameter]:
     out = []
     for p in registry()[name].parameters:
         key = f"{name}.{p.name}"
+        if key in NOT_FITTED:  # stays at its neutral value (Effect.defaults)
+            continue
         lower = SEARCH_LOWER.get(key, p.lower)
         out.append(
             Parameter(
@@ -229,16 +244,24 @@ def effect_parameters(name: str) -> list[Parameter]:
     return out
 
 
-def fit(model: PeakModel, starts, evaluations: int, label: str):
-    """BOBYQA from each start (unit-box vectors); returns the results, best first kept order."""
+def fit(model: PeakModel, starts, evaluations: int, label: str, checkpoints=None):
+    """BOBYQA from each start (unit-box vectors); returns the results in the starts' order.
+
+    ``checkpoints``: a directory for one evaluation log per fit and start (named from
+    ``label``); a rerun replays the logged evaluations instead of simulating them."""
     runs = []
     for number, u0 in enumerate(starts):
+        log = None
+        if checkpoints is not None:
+            slug = "".join(c if c.isalnum() or c in ".-" else "_" for c in label)
+            log = pathlib.Path(checkpoints) / f"{slug}_start{number}.jsonl"
         result = solve(
             TuningProblem(model.box.unit_set(u0), model),
             method="bobyqa",
             seed=number,
             progress=False,
             options={"max_evaluations": evaluations},
+            checkpoint_path=log,
         )
         runs.append(result)
         x = model.box.to_x(result.x)
@@ -305,6 +328,29 @@ def plot_peaks(models: dict, measured, path) -> None:
     print(f"wrote {path}")
 
 
+def settling_check(models: dict) -> None:
+    """Beyond the scored second, chooses nothing: each model (label -> (config, cruise)) brakes
+    to standstill and rests (the maneuver's braking_s), at heavy and light. Printed: the stop
+    time, the trunk pitch change (the trunk gyro integrated from the cruise state) and the trunk
+    rate in the last 0.5 s. A soft lumbar joint could let the upper body sink: its gravitational
+    stiffness about the joint, m g h = 41.0 kg x 9.81 m/s^2 x 0.271 m = 109 N m/rad, is
+    resisted by the lumbar gain and by the arms holding the handlebar."""
+    for label, (config, cruise) in models.items():
+        for level in ("heavy", "light"):
+            frame = simulate_from(with_braking_level(config, LEVELS[level]), cruise, strict=False)
+            t, rate = frame.time_s.to_numpy(), frame.gyro_trunk_y_radps.to_numpy()
+            pitch = np.concatenate([[0.0], np.cumsum(0.5 * (rate[1:] + rate[:-1]) * np.diff(t))])
+            stopped = t[(t > config.maneuver.t_brake_s) & (np.abs(frame.speed_mps) < 0.01)]
+            stop = f"{stopped[0] - config.maneuver.t_brake_s:.2f} s" if len(stopped) else "never"
+            rest = np.abs(rate[t > t[-1] - 0.5]).max()
+            print(
+                f"settling, {label}, {level}: stops {stop} after t_b; trunk pitch change "
+                f"{pitch.min():+.3f} .. {pitch.max():+.3f} rad, at the end {pitch[-1]:+.4f} rad; "
+                f"|trunk rate| in the last 0.5 s {rest:.4f} rad/s",
+                flush=True,
+            )
+
+
 def held(score) -> float:
     return float(score.by_level.loc[list(HELD_OUT), "eps"].sum())
 
@@ -328,16 +374,20 @@ class EffectFitter:
         self.base, self.params, self.heavy, self.measured = base, params, heavy, measured
         self.cruise, self.starts, self.prior, self.args = cruise, starts, prior, args
 
-    def profile(self, names: tuple, previous: Candidate, key: str) -> Candidate:
-        """Step 2 with the effect parameter ``key`` profiled: fixed in turn at STEP2_FRACTIONS of
-        its log search box, everything else fitted on heavy from the kept model's optimum (one
-        start, the new effect's other parameters neutral); the lowest heavy error wins. For a
-        parameter spanning decades, where one BOBYQA trust region does not reach across."""
+    def profile(self, names: tuple, previous: Candidate, key: str) -> Candidate | None:
+        """A forward step with the effect parameter ``key`` profiled: fixed in turn at
+        PROFILE_FRACTIONS of its log search box, everything else fitted on heavy from the kept
+        model's optimum (one start, the new effect's other parameters neutral); the lowest heavy
+        error wins. For a parameter spanning decades, where one BOBYQA trust region does not
+        reach across."""
         (p,) = [p for name in names for p in effect_parameters(name) if p.name == key]
         best = None
-        for f in STEP2_FRACTIONS:
+        for f in PROFILE_FRACTIONS:
             value = float(LogBox(ParameterSet([p])).to_x([f])[0])
             candidate = self.fit(names, previous, fixed={key: value})
+            if candidate is None:
+                print(f"  profile {key} = {value:.4g} {p.unit}: diverges")
+                continue
             print(f"  profile {key} = {value:.4g} {p.unit}: rank {candidate.rank:.3f}")
             if best is None or candidate.rank < best.rank:
                 best = candidate
@@ -345,7 +395,10 @@ class EffectFitter:
 
     def fit(
         self, names: tuple, previous: Candidate | None = None, fixed: dict | None = None
-    ) -> Candidate:
+    ) -> Candidate | None:
+        """The effects ``names`` fitted on heavy with the posture (step 1 from the three posture
+        starts; later steps from ``previous``'s optimum; ``fixed``: parameter values held). None,
+        with the reason printed, where the model diverges at its start or at its optimum."""
         label = " + ".join(names)
         fixed = fixed or {}
         config = copy.deepcopy(self.base)
@@ -385,17 +438,31 @@ class EffectFitter:
         if any(registry()[name].acts_before_onset for name in names):
             # another plant or cruise: its own cruise state, settled at the first start (the
             # static term S holds the cruise posture whatever the gains; checked at the end)
-            model.cruise = cruise_state(model.config_at(effect_starts[0]), lead_s=0.1)
+            try:
+                model.cruise = cruise_state(model.config_at(effect_starts[0]), lead_s=0.1)
+            except SimulationDivergedError as error:
+                print(f"  effect {label}: no cruise at the start, {error}; not a candidate")
+                return None
         model.prior, model.weight = self.prior, self.args.regularisation
-        runs = fit(model, effect_starts, self.args.effect_evaluations, f"effect {label}")
+        tag = f"effect {label}" + "".join(f" {k}={v:.6g}" for k, v in fixed.items())
+        runs = fit(model, effect_starts, self.args.effect_evaluations, tag, self.args.checkpoints)
         print(spread(model, runs))
         result = min(runs, key=lambda r: r.cost)
         candidate = model.config_at(result.x)
-        score = PeakModel(candidate, None, self.measured, tuple(LEVELS), model.cruise).score(None)
+        try:
+            every_level = PeakModel(candidate, None, self.measured, tuple(LEVELS), model.cruise)
+            score = every_level.score(None)
+        except SimulationDivergedError as error:
+            print(f"  effect {label}: the fitted model diverges, {error}; not a candidate")
+            return None
         heavy_eps = float(score.by_level.loc["heavy", "eps"])
         for number, run in enumerate(runs):  # reported, chooses nothing
             s = PeakModel(model.config_at(run.x), None, self.measured, tuple(LEVELS), model.cruise)
-            print(f"  start {number}: held-out {held(s.score(None, HELD_OUT)):.3f}")
+            try:
+                text = f"{held(s.score(None, HELD_OUT)):.3f}"
+            except SimulationDivergedError as error:
+                text = f"diverges ({error})"
+            print(f"  start {number}: held-out {text}")
         rank = heavy_eps + PARAMETER_PRICE * (n_effect + len(fixed))  # a profiled one counts
         print(
             f"  effect {label}: heavy {heavy_eps:.3f}, held-out {held(score):.3f}, rank "
@@ -422,6 +489,12 @@ def main() -> None:
         "--out", default="paper_peaks", help="directory for the models' configs and the figure"
     )
     parser.add_argument(
+        "--checkpoints",
+        default=None,
+        help="directory of evaluation logs: a rerun (e.g. after an interruption) replays them "
+        "instead of simulating; delete it after changing the model or the targets",
+    )
+    parser.add_argument(
         "--plot-only",
         action="store_true",
         help="only redraw the figure from the configs of an earlier run in --out",
@@ -435,6 +508,7 @@ def main() -> None:
             models[path.stem] = (config, cruise_state(config, lead_s=0.1))
         if not models:
             raise SystemExit(f"--plot-only: no *.yaml model configs in {out}")
+        settling_check(models)
         plot_peaks(models, load_targets("measured"), out / "paper_peaks.png")
         return
     start = time.perf_counter()
@@ -467,7 +541,7 @@ def main() -> None:
     u_default = box.to_u(params.initial)
     starts = [u_default if f is None else np.full(len(params), f) for f in START_FRACTIONS]
     fit_model.prior, fit_model.weight = u_default, args.regularisation
-    runs = fit(fit_model, starts, args.evaluations, "tuned")
+    runs = fit(fit_model, starts, args.evaluations, "tuned", args.checkpoints)
     print(spread(fit_model, runs))
     best = min(runs, key=lambda r: r.cost)
     tuned = fit_model.config_at(best.x)
@@ -481,31 +555,49 @@ def main() -> None:
     fitter = EffectFitter(
         tuning_base, params, heavy_targets, measured, cruise, starts, u_default, args
     )
-    step1 = {name: fitter.fit((name,)) for name in EFFECTS}
-    kept, best = (), Candidate((), tuned, tuned_score, heavy_tuned, None, best.x)
-    for name, candidate in step1.items():
-        if candidate.rank < best.rank:
-            kept, best = (name,), candidate
-    # forward step 2: every other effect fitted together with the kept one (STEP2_FRACTIONS
-    # starts); the lowest-ranked pair is kept if it ranks below the single effect
-    pairs = {}
-    if kept:
-        single = best
-        for name in step1:
-            if name in kept:
-                continue
-            names = (*single.effects, name)
-            if name in PROFILED:
-                pair = fitter.profile(names, single, PROFILED[name])
+    # forward selection: step 1 fits each effect alone; each further step fits every effect not
+    # yet kept together with the kept ones; the lowest-ranked set is kept if it ranks below the
+    # kept one, else the selection stops
+    best = Candidate((), tuned, tuned_score, heavy_tuned, None, best.x)
+    steps, tried = [], []  # the kept candidate of each step; every fitted candidate
+    while len(best.effects) < len(EFFECTS):
+        step_best = None
+        for name in (e for e in EFFECTS if e not in best.effects):
+            names = (*best.effects, name)
+            if not best.effects:
+                candidate = fitter.fit(names)
+            elif name in PROFILED:
+                candidate = fitter.profile(names, best, PROFILED[name])
             else:
-                pair = fitter.fit(names, previous=single)
-            pairs[name] = pair
-            if pair.rank < best.rank:
-                best = pair
-        kept = best.effects  # at most two effects
+                candidate = fitter.fit(names, previous=best)
+            if candidate is None:  # diverges; printed by the fitter
+                continue
+            tried.append(candidate)
+            if step_best is None or candidate.rank < step_best.rank:
+                step_best = candidate
+        if step_best is None:
+            print(f"step {len(steps) + 1}: every candidate diverges", flush=True)
+            break
+        print(
+            f"step {len(steps) + 1}: best {' + '.join(step_best.effects)} rank "
+            f"{step_best.rank:.3f} against kept {best.rank:.3f}",
+            flush=True,
+        )
+        if step_best.rank >= best.rank:
+            break
+        best = step_best
+        steps.append(best)
+    kept = best.effects
     augmented, augmented_score = best.config, best.score
     chosen = " + ".join(kept) or None
     print(f"kept: {chosen or 'none'} (rank {best.rank:.3f}, tuned heavy {heavy_tuned:.3f})")
+    print("every candidate (rank = heavy + price x parameters; held-out chooses nothing):")
+    for candidate in tried:
+        heavy_eps = candidate.score.by_level.loc["heavy", "eps"]
+        print(
+            f"  {' + '.join(candidate.effects):60s} heavy {heavy_eps:.3f} rank "
+            f"{candidate.rank:.3f} held-out {held(candidate.score):.3f}"
+        )
 
     def values(frame, column):
         return frame.set_index(["level", "signal", "statistic"])[column]
@@ -519,9 +611,12 @@ def main() -> None:
             f"augmented ({chosen or 'none'})": values(augmented_score.table, "predicted"),
         }
     )
-    # the trunk question (issue part 3): the lumbar joint with the kept effect, kept or not
-    trunk = pairs.get("lumbar_compliance")
-    if trunk is not None and trunk is not best:
+    # the trunk question (issue part 3): the best-ranked set with the lumbar joint, kept or not
+    with_lumbar = [c for c in tried if "lumbar_compliance" in c.effects]
+    trunk = min(with_lumbar, key=lambda c: c.rank) if with_lumbar else None
+    if trunk is not None and "lumbar_compliance" in kept:
+        trunk = None  # it is the augmented model or one of its steps
+    if trunk is not None:
         table[" + ".join(trunk.effects) + " (not kept)"] = values(trunk.score.table, "predicted")
     pd.set_option("display.width", 160)
     table = table.loc[[key for level in LEVELS for key in table.index if key[0] == level]]
@@ -531,10 +626,11 @@ def main() -> None:
             "paper model": paper_score.by_level["eps"],
             "default": default_score.by_level["eps"],
             "tuned (heavy only)": tuned_score.by_level["eps"],
-            "augmented (heavy only)": augmented_score.by_level["eps"],
         }
     )
-    if trunk is not None and trunk is not best:
+    for number, step in enumerate(steps, start=1):  # the kept set after each step
+        summary[f"step {number}: " + " + ".join(step.effects)] = step.score.by_level["eps"]
+    if trunk is not None:
         summary[" + ".join(trunk.effects) + " (heavy only, not kept)"] = trunk.score.by_level["eps"]
         print(f"{' + '.join(trunk.effects)}: {trunk.config.effects}")
     summary.loc["held-out (medium + light)"] = summary.loc[list(HELD_OUT)].sum()
@@ -548,22 +644,30 @@ def main() -> None:
         f"{augmented.model.rider_arm_extra_stiffness_Nm_per_rad:.4g}, damping "
         f"{augmented.model.rider_extra_damping_s:.4g} s; effects {augmented.effects}"
     )
-    for pair in pairs.values():
-        label = " + ".join(pair.effects)
-        print(f"step 2 {label}: rank {pair.rank:.3f}, held-out {held(pair.score):.3f}")
     # check: the augmented model restarted from its own cruise state instead of the default's
-    own = PeakModel(augmented, None, measured, tuple(LEVELS)).score(None)
-    print(
-        f"check, augmented from its own cruise state: heavy "
-        f"{own.by_level.loc['heavy', 'eps']:.3f}, held-out {held(own):.3f}, all 18 {own.total:.3f}"
-    )
-    models = {"tuned": (tuned, cruise), f"augmented ({chosen or 'none'})": (augmented, best.cruise)}
-    if trunk is not None and trunk is not best:
-        models[" + ".join(trunk.effects)] = (trunk.config, trunk.cruise)
+    try:
+        own = PeakModel(augmented, None, measured, tuple(LEVELS)).score(None)
+        heavy_own = own.by_level.loc["heavy", "eps"]
+        print(
+            f"check, augmented from its own cruise state: heavy {heavy_own:.3f}, held-out "
+            f"{held(own):.3f}, all 18 {own.total:.3f}"
+        )
+    except SimulationDivergedError as error:
+        print(f"check, augmented from its own cruise state: diverges, {error}")
+    models = {"tuned": (tuned, cruise)}
+    for number, step in enumerate(steps, start=1):
+        label = " + ".join(step.effects)
+        models[f"augmented ({label})" if step is best else f"step {number} ({label})"] = (
+            step.config,
+            step.cruise,
+        )
+    if trunk is not None:
+        models[" + ".join(trunk.effects) + " (not kept)"] = (trunk.config, trunk.cruise)
     for number, (label, (config, _)) in enumerate(models.items()):  # loadable by simulate
         name = f"{number}_" + "".join(c if c.isalnum() else "_" for c in label).strip("_")
         with atomic_write(out / f"{name}.yaml") as handle:
             handle.write(dump_config(config))
+    settling_check(models)
     plot_peaks(models, measured, out / "paper_peaks.png")
     print(f"wall {time.perf_counter() - start:.0f} s")
 

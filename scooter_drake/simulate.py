@@ -296,14 +296,19 @@ def simulate_from(
     built = MakeScooterDiagram(config, meshcat=meshcat, extra_systems=tuple(extra_systems))
     context = built.diagram.CreateDefaultContext()
     context.SetTime(saved.time_s)
-    if len(saved.discrete_state) == context.num_discrete_state_groups():
+    same_layout = len(saved.discrete_state) == context.num_discrete_state_groups() and all(
+        context.get_discrete_state(i).size() == len(values)
+        for i, values in enumerate(saved.discrete_state)
+    )
+    if same_layout:
         for i, values in enumerate(saved.discrete_state):
             context.get_mutable_discrete_state(i).SetFromVector(values)
     elif saved.by_system is not None:
-        # The diagram has more state than the one saved (an effect added a delay line or a
-        # filter): restore every system saved under its name (plant, tyres, ...) and leave the
-        # added ones at their defaults, their steady values in the cruise (zero brake command,
-        # posture deviation, lag).
+        # The diagram's state differs from the one saved (an effect added a delay line or a
+        # filter, or a delay line of another length): restore every system saved under its name
+        # whose state has the saved sizes (plant, tyres, ...) and leave the others at their
+        # defaults, their steady values in the cruise (zero brake command, posture deviation,
+        # lag).
         for name, system in _leaf_systems(built.diagram):
             groups = saved.by_system.get(name)
             sub = system.GetMyMutableContextFromRoot(context)

@@ -145,6 +145,25 @@ def test_lumbar_gains_reach_the_pd_actuator():
     assert gains.d == pytest.approx(2 * 0.3 * math.sqrt(50.0 * 4.94))
 
 
+def test_the_neuromuscular_delay_leaves_the_lumbar_joint_instantaneous(plants):
+    """The reflex delay acts on the Table 6 gains only; the lumbar gain is a lumped compliance
+    (like the extra posture stiffness) and must not be delayed: delaying the whole lumbar
+    stiffness made the rider fall over during cruise (kp 200 N m/rad, 37.5 ms)."""
+    from scooter_drake.diagnosis.effects.neuromuscular_delay import reflex_gains
+
+    _, lumbar = plants
+    config = SimulationConfig()
+    config.model.rider_gains["lumbar_flexion"] = [200.0, 44.0]
+    instance = lumbar.GetJointByName("lumbar_flexion").model_instance()
+    names, kp, kd = reflex_gains(lumbar, instance, config)
+    gains = dict(zip(names, zip(kp, kd, strict=True), strict=True))
+    assert gains["lumbar_flexion"] == (0.0, 0.0)
+    for dof, (kp_table, kd_table) in config.model.rider_gains.items():
+        if dof != "lumbar_flexion":  # the Table 6 gains, both sides
+            assert gains[f"right_{dof}"] == pytest.approx((kp_table, kd_table))
+            assert gains[f"left_{dof}"] == pytest.approx((kp_table, kd_table))
+
+
 def short_maneuver(effects=None) -> SimulationConfig:
     config = SimulationConfig()
     m = config.maneuver

@@ -295,3 +295,34 @@ def test_restart_into_a_diagram_with_an_added_stateful_effect_is_exact():
     before = base.time_s < config.maneuver.t_brake_s
     columns = ["speed_mps", "omega_front_radps", "omega_rear_radps", "fx_front_N", "fx_rear_N"]
     np.testing.assert_array_equal(added[before][columns], base[before][columns])
+
+
+def test_restart_into_a_delay_line_of_another_length():
+    """A cruise saved with one brake dead time (a 25-step delay line) restarts a diagram with
+    another (50 steps): the line of the new length starts empty (zero brake command, its value
+    in the cruise), everything else is restored, and the brake acts after the new dead time."""
+    import copy
+
+    from scooter_drake.simulate import cruise_state, simulate_from
+
+    config = SimulationConfig()
+    config.maneuver.acceleration_s = 6.0
+    config.maneuver.braking_s = 0.5
+    short, long = copy.deepcopy(config), copy.deepcopy(config)
+    short.effects = {"brake_actuation": {"dead_time_s": 0.05, "time_constant_s": 0.0}}
+    long.effects = {"brake_actuation": {"dead_time_s": 0.1, "time_constant_s": 0.0}}
+    saved = cruise_state(short, lead_s=0.3)
+    end = config.maneuver.t_brake_s + 0.3
+    base = simulate_from(config, cruise_state(config, lead_s=0.3), end_time_s=end)
+    restarted = simulate_from(long, saved, end_time_s=end, strict=False)
+    t_b = config.maneuver.t_brake_s
+    before = base.time_s < t_b
+    columns = ["speed_mps", "omega_front_radps", "omega_rear_radps", "fx_front_N", "fx_rear_N"]
+    np.testing.assert_array_equal(restarted[before][columns], base[before][columns])
+    # the rear wheel's spin-down (brake torque) starts 0.1 s later than without the effect
+    strong = 0.5 * base.omega_rear_radps.diff().min()  # half the base's largest step change
+
+    def onset(frame):
+        return frame.time_s[(frame.omega_rear_radps.diff() < strong) & (frame.time_s > t_b)].iloc[0]
+
+    assert onset(restarted) - onset(base) == pytest.approx(0.1, abs=0.01)

@@ -173,3 +173,20 @@ def test_options_and_method_are_checked(capsys):
         solve(problem, "nelder-mead", seed=0)
     solve(problem, "bobyqa", seed=0, progress=True, options={"max_evaluations": 20})
     assert "best=" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("method", ["bobyqa", "cmaes"])
+def test_an_error_inside_the_objective_is_raised_not_swallowed(method):
+    """An exception in the objective (here on the 4th evaluation) reaches the caller: NLopt must
+    not turn it into an early stop with the best point so far."""
+    calls = []
+
+    def failing(x):
+        calls.append(1)
+        if len(calls) == 4:
+            raise IndexError("restored state of the wrong size")
+        return sphere(x)
+
+    problem = TuningProblem(SPHERE_PARAMS, failing)
+    with pytest.raises(IndexError, match="wrong size"):
+        solve(problem, method=method, seed=0, progress=False, options={"max_evaluations": 50})

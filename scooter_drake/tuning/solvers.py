@@ -619,11 +619,19 @@ def _solve_bobyqa(
     )
     x0 = np.clip(problem.initial_guess(), scaling.lower, scaling.upper)
 
+    failures: list[BaseException] = []
+
     def cost(x: np.ndarray) -> float:
-        return float(evaluator.evaluate(np.atleast_2d(x), stage="bobyqa")[0])
+        try:
+            return float(evaluator.evaluate(np.atleast_2d(x), stage="bobyqa")[0])
+        except BaseException as error:  # NLopt would end the solve quietly: re-raised below
+            failures.append(error)
+            raise
 
     with problem.evaluating_with(cost):
         result = solver.Solve(problem.prog, x0, solver_options)
+    if failures:
+        raise failures[0]
     status = str(result.get_solution_result())
     message = f"NLopt LN_BOBYQA: {status}"
     return message, {"solution_result": status, "is_success": bool(result.is_success())}

@@ -11,8 +11,9 @@ between the delayed and the current reflex PD through the ``rider_torques`` hook
 
     tau_extra = K_r (q(t) - q(t - T)) + D_r (v(t) - v(t - T))
 
-on every actuated rider DoF whose DoF name is in ``config.model.rider_gains`` (both sides;
-K_r, D_r those gains; other DoFs get 0), so that the total reflex torque is
+on every actuated rider DoF with a Table 6 gain (``config.TUNED_RIDER_DOFS``, both sides;
+K_r, D_r those gains from ``config.model.rider_gains``; other DoFs, the lumbar joint of the
+lumbar variant included, get 0), so that the total reflex torque is
 -K_r (q(t - T) - q0) - D_r v(t - T). Delay line (all C++): AffineSystem selecting
 [q_a - q0; v_a] from the plant state (the deviation from the initial posture, so the line's
 zero initial buffer is the rider's initial state), ``DiscreteTimeDelay`` of N whole plant
@@ -27,17 +28,21 @@ anatomical rider (the hook is called only then).
 import numpy as np
 from pydrake.systems.primitives import AffineSystem, DiscreteTimeDelay, MatrixGain, Multiplexer
 
+from scooter_drake.config import TUNED_RIDER_DOFS
 from scooter_drake.diagnosis.effects.brake_actuation import delay_split
 from scooter_drake.effects import Effect, EffectParameter, register
 
 
 def reflex_gains(plant, rider_instance, config) -> tuple[list[str], np.ndarray, np.ndarray]:
-    """(joint names, K_r, D_r) in the rider's actuator order."""
+    """(joint names, K_r, D_r) in the rider's actuator order: the Table 6 gains, 0 elsewhere.
+
+    The lumbar joint's gain (effect lumbar_compliance) is not a reflex gain but the lumped
+    compliance of the lumbar spine, and stays instantaneous like the extra posture stiffness."""
     names, kp, kd = [], [], []
     for index in plant.GetJointActuatorIndices(rider_instance):
         name = plant.get_joint_actuator(index).joint().name()
         dof = name.removeprefix("right_").removeprefix("left_")
-        gains = config.model.rider_gains.get(dof, (0.0, 0.0))
+        gains = config.model.rider_gains.get(dof, (0.0, 0.0)) if dof in TUNED_RIDER_DOFS else (0, 0)
         names.append(name)
         kp.append(float(gains[0]))
         kd.append(float(gains[1]))
