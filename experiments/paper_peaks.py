@@ -30,7 +30,7 @@ heavy, medium and light braking (`scooter_drake/data/paper_peaks.yaml`). Protoco
    its compliance is searched between kp = 2000 and 20 N m/rad (SEARCH_LOWER);
 5. forward selection: in each further step every effect not yet kept is fitted together with
    the kept ones, from the kept model's optimum with the new effect's parameters at 25, 50
-   and 75 % of their search box (STEP2_FRACTIONS); the lowest-ranked set is kept if it ranks
+   and 75 % of their search box (LATER_STEP_FRACTIONS); the lowest-ranked set is kept if it ranks
    below the kept one, and the steps stop when none does. The lumbar compliance is profiled
    instead (PROFILED, ``EffectFitter.profile``): fixed in turn at PROFILE_FRACTIONS of its log
    box, the rest fitted from the kept optimum, the lowest heavy error wins (it counts as a
@@ -68,6 +68,7 @@ import time
 
 import numpy as np
 import pandas as pd
+from scipy.integrate import cumulative_trapezoid
 
 from scooter_drake.config import SimulationConfig, dump_config, load_config, model_directory
 from scooter_drake.effects import registry
@@ -93,21 +94,20 @@ EFFECTS = (
 # below the tuned model's heavy error (a parsimony price, as the 0.1 keep threshold before).
 PARAMETER_PRICE = 0.1
 START_FRACTIONS = (None, 0.3, 0.7)
-# Effect parameters profiled in step 2 instead of fitted (EffectFitter.profile): the lumbar
-# compliance spans two decades, and one BOBYQA run from the kept optimum stays in its basin.
+# Effect parameters profiled in the steps after the first instead of fitted
+# (EffectFitter.profile): the lumbar compliance spans two decades, and one BOBYQA run from the
+# kept optimum stays in its basin.
 PROFILED = {"lumbar_compliance": "lumbar_compliance.compliance_rad_per_Nm"}
 # ... at these fractions of its log search box (kp = 1120 ... 36 N m/rad, 0.25 decades apart).
 PROFILE_FRACTIONS = tuple(np.arange(1, 8) / 8.0)
-# Effect parameters held at their neutral value instead of fitted, with the reason. The 6 heavy
-# peaks do not identify the lumbar damping ratio: in session 3's fits it ended anywhere in
-# 0.04 .. 1.2 at heavy errors within 0.02 of each other. It gets the rule of every rider DoF
+# Effect parameters held at their neutral value (Effect.defaults) instead of fitted. The 6 heavy
+# peaks do not identify the lumbar damping ratio: fitted, it ended anywhere in 0.04 .. 1.2 at
+# heavy errors within 0.02 of each other. Its neutral value 0.7 is the rule of every rider DoF
 # without a Table 6 gain (sdf/rider_params.yaml: 2 Hz, zeta 0.7).
-NOT_FITTED = {
-    "lumbar_compliance.damping_ratio": "0.7, the damping ratio of the rider's default gains",
-}
-# Forward step 2 starts from the kept model's optimum, the new effect's parameters at these
-# fractions of their (log) search box.
-STEP2_FRACTIONS = (0.25, 0.5, 0.75)
+NOT_FITTED = frozenset({"lumbar_compliance.damping_ratio"})
+# The steps after the first start from the kept model's optimum, the new effect's parameters at
+# these fractions of their (log) search box.
+LATER_STEP_FRACTIONS = (0.25, 0.5, 0.75)
 # Penalty added to the heavy error while fitting: REGULARISATION x the sum of squared distances
 # of the posture parameters from their defaults in the unit (log) box, so moving one parameter
 # over its whole range costs 0.1, a tenth of one saturated target term (effect parameters are
@@ -228,7 +228,7 @@ def effect_parameters(name: str) -> list[Parameter]:
     out = []
     for p in registry()[name].parameters:
         key = f"{name}.{p.name}"
-        if key in NOT_FITTED:  # stays at its neutral value (Effect.defaults)
+        if key in NOT_FITTED:
             continue
         lower = SEARCH_LOWER.get(key, p.lower)
         out.append(
@@ -244,6 +244,11 @@ def effect_parameters(name: str) -> list[Parameter]:
     return out
 
 
+def file_name(label: str) -> str:
+    """``label`` with every character but letters, digits, '.' and '-' replaced by '_'."""
+    return "".join(c if c.isalnum() or c in ".-" else "_" for c in label).strip("_")
+
+
 def fit(model: PeakModel, starts, evaluations: int, label: str, checkpoints=None):
     """BOBYQA from each start (unit-box vectors); returns the results in the starts' order.
 
@@ -253,8 +258,7 @@ def fit(model: PeakModel, starts, evaluations: int, label: str, checkpoints=None
     for number, u0 in enumerate(starts):
         log = None
         if checkpoints is not None:
-            slug = "".join(c if c.isalnum() or c in ".-" else "_" for c in label)
-            log = pathlib.Path(checkpoints) / f"{slug}_start{number}.jsonl"
+            log = pathlib.Path(checkpoints) / f"{file_name(label)}_start{number}.jsonl"
         result = solve(
             TuningProblem(model.box.unit_set(u0), model),
             method="bobyqa",
@@ -339,7 +343,7 @@ def settling_check(models: dict) -> None:
         for level in ("heavy", "light"):
             frame = simulate_from(with_braking_level(config, LEVELS[level]), cruise, strict=False)
             t, rate = frame.time_s.to_numpy(), frame.gyro_trunk_y_radps.to_numpy()
-            pitch = np.concatenate([[0.0], np.cumsum(0.5 * (rate[1:] + rate[:-1]) * np.diff(t))])
+            pitch = cumulative_trapezoid(rate, t, initial=0.0)
             stopped = t[(t > config.maneuver.t_brake_s) & (np.abs(frame.speed_mps) < 0.01)]
             stop = f"{stopped[0] - config.maneuver.t_brake_s:.2f} s" if len(stopped) else "never"
             rest = np.abs(rate[t > t[-1] - 0.5]).max()
@@ -420,7 +424,7 @@ class EffectFitter:
                 np.concatenate([s, unit_start if f is None else np.full(n_effect, f)])
                 for s, f in zip(self.starts, START_FRACTIONS, strict=True)
             ]
-        else:  # step 2: posture and kept effects where they were fitted, the new one at fractions
+        else:  # later steps: posture and kept effects as fitted, the new one at fractions
             kept = np.zeros(n_effect, dtype=bool)
             for i, p in enumerate(effect_params):
                 _, name, param = p.path.split(".")
@@ -433,7 +437,7 @@ class EffectFitter:
             else:
                 effect_starts = [
                     np.concatenate([previous.posture_u, np.where(kept, u0, f)])
-                    for f in STEP2_FRACTIONS
+                    for f in LATER_STEP_FRACTIONS
                 ]
         if any(registry()[name].acts_before_onset for name in names):
             # another plant or cruise: its own cruise state, settled at the first start (the
@@ -612,10 +616,11 @@ def main() -> None:
         }
     )
     # the trunk question (issue part 3): the best-ranked set with the lumbar joint, kept or not
+    # (where it is kept, it is the augmented model or one of its steps)
     with_lumbar = [c for c in tried if "lumbar_compliance" in c.effects]
-    trunk = min(with_lumbar, key=lambda c: c.rank) if with_lumbar else None
-    if trunk is not None and "lumbar_compliance" in kept:
-        trunk = None  # it is the augmented model or one of its steps
+    trunk = None
+    if with_lumbar and "lumbar_compliance" not in kept:
+        trunk = min(with_lumbar, key=lambda c: c.rank)
     if trunk is not None:
         table[" + ".join(trunk.effects) + " (not kept)"] = values(trunk.score.table, "predicted")
     pd.set_option("display.width", 160)
@@ -664,7 +669,7 @@ def main() -> None:
     if trunk is not None:
         models[" + ".join(trunk.effects) + " (not kept)"] = (trunk.config, trunk.cruise)
     for number, (label, (config, _)) in enumerate(models.items()):  # loadable by simulate
-        name = f"{number}_" + "".join(c if c.isalnum() else "_" for c in label).strip("_")
+        name = f"{number}_" + file_name(label)
         with atomic_write(out / f"{name}.yaml") as handle:
             handle.write(dump_config(config))
     settling_check(models)

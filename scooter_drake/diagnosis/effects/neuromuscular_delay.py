@@ -42,7 +42,9 @@ def reflex_gains(plant, rider_instance, config) -> tuple[list[str], np.ndarray, 
     for index in plant.GetJointActuatorIndices(rider_instance):
         name = plant.get_joint_actuator(index).joint().name()
         dof = name.removeprefix("right_").removeprefix("left_")
-        gains = config.model.rider_gains.get(dof, (0.0, 0.0)) if dof in TUNED_RIDER_DOFS else (0, 0)
+        gains = (0.0, 0.0)
+        if dof in TUNED_RIDER_DOFS:
+            gains = config.model.rider_gains.get(dof, gains)
         names.append(name)
         kp.append(float(gains[0]))
         kd.append(float(gains[1]))
