@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
+from scooter_drake.executors import make_executor
 from scooter_drake.runs.rig import RigConfig, run_rig
-from scooter_drake.tuning.executors import make_executor
 from scooter_drake.tuning.objective import BrakingObjective
 from scooter_drake.tuning.workflow import load_model, load_parameters, prepared_runs
 

@@ -20,8 +20,8 @@ import time
 
 import numpy as np
 
+from scooter_drake.executors import DaskExecutor, ProcessExecutor, SerialExecutor
 from scooter_drake.tuning.checkpoint import BatchEvaluator
-from scooter_drake.tuning.executors import DaskExecutor, ProcessExecutor, SerialExecutor
 
 
 def _spin(n: int) -> float:

@@ -8,9 +8,9 @@ import argparse
 import pandas as pd
 
 from scooter_drake.config import SimulationConfig
-from scooter_drake.metrics import braking_metrics
+from scooter_drake.evaluation.metrics import braking_metrics
+from scooter_drake.schema import BRAKING_LEVELS
 from scooter_drake.simulate import simulate
-from scooter_drake.systems.driver import BRAKING_LEVELS
 from scooter_drake.viz import plot_maneuver, save_figure
 
 COLUMNS = {

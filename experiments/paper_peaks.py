@@ -72,15 +72,16 @@ from scipy.integrate import cumulative_trapezoid
 
 from scooter_drake.config import SimulationConfig, dump_config, load_config, model_directory
 from scooter_drake.effects import registry
+from scooter_drake.evaluation.prepared import with_braking_level
+from scooter_drake.evaluation.targets import features_from_simulation, load_targets, score_targets
 from scooter_drake.io import atomic_write
+from scooter_drake.parameters import Parameter, ParameterSet
+from scooter_drake.schema import BRAKING_LEVELS
 from scooter_drake.simulate import SimulationDivergedError, cruise_state, simulate_from
-from scooter_drake.targets import features_from_simulation, load_targets, score_targets
-from scooter_drake.tuning.objective import with_braking_level
-from scooter_drake.tuning.parameters import Parameter, ParameterSet
 from scooter_drake.tuning.problem import TuningProblem
 from scooter_drake.tuning.solvers import solve
 
-LEVELS = {"heavy": 1.0, "medium": 0.5, "light": 0.2}
+LEVELS = BRAKING_LEVELS
 HELD_OUT = ("medium", "light")
 WINDOW_S = 1.0  # peaks in the first second of braking (targets.features_from_simulation)
 EFFECTS = (
@@ -300,7 +301,7 @@ def plot_peaks(models: dict, measured, path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from scooter_drake.targets import DEFAULT_TARGET_SIGNALS as PEAK_SIGNALS
+    from scooter_drake.evaluation.targets import DEFAULT_TARGET_SIGNALS as PEAK_SIGNALS
     from scooter_drake.viz import save_figure
 
     fig, axes = plt.subplots(3, 3, figsize=(12, 8), sharex=True, constrained_layout=True)

@@ -16,9 +16,9 @@ import numpy as np
 import pandas as pd
 
 from scooter_drake.config import load_config
-from scooter_drake.metrics import braking_metrics
+from scooter_drake.evaluation.metrics import braking_metrics
+from scooter_drake.schema import BRAKING_LEVELS
 from scooter_drake.simulate import cruise_state, simulate_from
-from scooter_drake.systems.driver import BRAKING_LEVELS
 
 SIGNALS = {
     "trunk w_y": "gyro_trunk_y_radps",

@@ -28,7 +28,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _braking_level(text: str) -> float:
-    from scooter_drake.systems.driver import braking_level_value
+    from scooter_drake.schema import braking_level_value
 
     try:
         return braking_level_value(text)
@@ -271,7 +271,7 @@ def _validate(args) -> int:
 
 
 def _rig(args) -> int:
-    from scooter_drake.config import load_config
+    from scooter_drake.effects import load_checked_config as load_config
     from scooter_drake.runs.rig import RigConfig, timed_rig
 
     try:
@@ -292,7 +292,7 @@ def _rig(args) -> int:
 
 
 def _simulate(args) -> int:
-    from scooter_drake.config import load_config
+    from scooter_drake.effects import load_checked_config as load_config
     from scooter_drake.io import write_frame
     from scooter_drake.simulate import SimulationDivergedError, simulate
     from scooter_drake.viz import plot_maneuver, save_figure

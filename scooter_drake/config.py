@@ -214,7 +214,10 @@ class SimulationConfig:
 
 
 def load_config(path: str | Path | None = None) -> SimulationConfig:
-    """Read a :class:`SimulationConfig` from YAML; fields absent from the file keep defaults."""
+    """Read a :class:`SimulationConfig` from YAML; fields absent from the file keep defaults.
+
+    The effects it names are checked where effects are known: by the builder, and at load
+    time by :func:`scooter_drake.effects.load_checked_config` (what the CLI uses)."""
     if path is None:
         return SimulationConfig()
     path = Path(path)
@@ -225,9 +228,6 @@ def load_config(path: str | Path | None = None) -> SimulationConfig:
             schema=SimulationConfig, filename=str(path), defaults=SimulationConfig()
         )
         validate(config)
-        from scooter_drake.effects import active_effects
-
-        active_effects(config)  # unknown effects or out-of-range effect parameters
     except (RuntimeError, ValueError, TypeError, AssertionError) as err:
         raise ValueError(f"{path}: invalid simulation config: {err}") from None
     return config

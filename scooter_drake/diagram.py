@@ -43,18 +43,14 @@ from scooter_drake.config import (
     resolve_model_path,
 )
 from scooter_drake.effects import active_effects
+from scooter_drake.effects.base import BuildContext
+from scooter_drake.layout import WHEELS, PlantLayout
 from scooter_drake.rider import add_anatomical_rider, add_rider_systems
 from scooter_drake.systems.driver import MakeDriverProfile
 from scooter_drake.systems.powertrain import MakePowertrain
-from scooter_drake.systems.tyre import (
-    DeckIndices,
-    MagicFormulaLongitudinal,
-    TyreSystem,
-    WheelGeometry,
-    implicit_low_speed,
-)
+from scooter_drake.systems.tyre import MagicFormulaLongitudinal, TyreSystem
 
-WHEELS = ("front", "rear")
+__all__ = ["WHEELS", "MakeScooterDiagram", "ScooterDiagram", "StateIndices"]
 _APPROXIMATIONS = {"sap": "kSap", "similar": "kSimilar", "lagged": "kLagged"}
 
 
@@ -86,6 +82,7 @@ class ScooterDiagram:
     tyre: MagicFormulaLongitudinal
     config: SimulationConfig
     systems: dict  # name -> System, for tests and effects
+    layout: PlantLayout
 
 
 # Hook for extra components: called with (builder, plant, systems) after the core is wired;
@@ -115,20 +112,22 @@ def MakeScooterDiagram(
     _add_models(plant, config, systems)
     plant.Finalize()
     indices = _state_indices(plant)
-    tyre = MagicFormulaLongitudinal.from_tir(resolve_model_path(config.model.tyre_file))
-    _add_commands_and_powertrain(builder, plant, config, indices, systems)
-    _add_tyres(builder, plant, config, indices, tyre, systems)
-    _add_sensors(builder, plant, config, systems)
+    layout = PlantLayout.from_plant(plant, config)
+    systems["layout"] = layout
+    build = BuildContext(builder, plant, layout, config, systems)
+    _add_commands_and_powertrain(build, indices)
+    _add_tyres(build)
+    _add_sensors(builder, plant, systems)
     for hook in extra_systems:
         hook(builder, plant, systems)
     loggers = _add_loggers(builder, plant, config, systems)
     if config.model.rider == "anatomical":
-        loggers.update(add_rider_systems(builder, plant, config, systems))
+        loggers.update(add_rider_systems(build))
     if meshcat is not None:
         _add_visualizer(builder, scene_graph, meshcat, systems)
     diagram = builder.Build()
     diagram.set_name("scooter_drake")
-    return ScooterDiagram(diagram, plant, indices, loggers, tyre, config, systems)
+    return ScooterDiagram(diagram, plant, indices, loggers, layout.tyre, config, systems, layout)
 
 
 def _add_visualizer(builder, scene_graph, meshcat, systems) -> None:
@@ -187,9 +186,10 @@ def _state_indices(plant: MultibodyPlant) -> StateIndices:
     )
 
 
-def _add_commands_and_powertrain(builder, plant, config, indices: StateIndices, systems) -> None:
-    driver = builder.AddSystem(MakeDriverProfile(config.maneuver))
-    powertrain = builder.AddSystem(MakePowertrain(config.powertrain))
+def _add_commands_and_powertrain(build: BuildContext, indices: StateIndices) -> None:
+    builder, plant, systems = build.builder, build.plant, build.systems
+    driver = builder.AddSystem(MakeDriverProfile(build.config.maneuver))
+    powertrain = builder.AddSystem(MakePowertrain(build.config.powertrain))
     # Powertrain input [throttle, brake, omega_front]: the commands and one plant state entry.
     state_size = indices.num_positions + indices.num_velocities
     select = np.zeros((1, state_size))
@@ -201,73 +201,27 @@ def _add_commands_and_powertrain(builder, plant, config, indices: StateIndices, 
     builder.Connect(plant.get_state_output_port(), front_speed.get_input_port())
     commands = driver.get_output_port()
     for effect, values in systems["effects"]:
-        commands = effect.command_filter(builder, commands, values, config)
+        commands = effect.command_filter(build, commands, values)
     builder.Connect(commands, inputs.get_input_port(0))
     builder.Connect(front_speed.get_output_port(), inputs.get_input_port(1))
     builder.Connect(inputs.get_output_port(), powertrain.get_input_port())
     systems.update(driver=driver, powertrain=powertrain)
 
 
-def _spin_inertia(plant: MultibodyPlant, joint_name: str) -> float:
-    """Effective inertia of a wheel joint, 1 / (M^-1)_jj at the default configuration [kg m^2]."""
-    context = plant.CreateDefaultContext()
-    mass_matrix = plant.CalcMassMatrix(context)
-    index = plant.GetJointByName(joint_name).velocity_start()
-    return 1.0 / np.linalg.inv(mass_matrix)[index, index]
-
-
-def _add_tyres(builder, plant, config, indices: StateIndices, tyre, systems) -> None:
-    deck = plant.GetBodyByName("deck")
-    wheels = []
-    for wheel in WHEELS:
-        joint = plant.GetJointByName(f"{wheel}_wheel_spin")
-        if joint.parent_body().index() != deck.index():
-            raise RuntimeError(f"{joint.name()} must connect the deck to the {wheel} wheel")
-        p_DH = joint.frame_on_parent().GetFixedPoseInBodyFrame().translation()
-        wheels.append(
-            WheelGeometry(
-                name=wheel,
-                hub_in_deck_x_m=p_DH[0],
-                hub_in_deck_z_m=p_DH[2],
-                spin_inertia_kgm2=_spin_inertia(plant, joint.name()),
-                tyre_body_index=plant.GetBodyByName(f"{wheel}_tyre").index(),
-                index_spin=joint.position_start(),
-            )
-        )
-    deck_indices = DeckIndices(
-        x=indices.deck_x,
-        z=indices.deck_z,
-        pitch=indices.deck_pitch,
-        num_positions=indices.num_positions,
-        num_velocities=indices.num_velocities,
-    )
-    # Low-speed regularisation made implicit for the mass that moves with the deck (see
-    # tyre.implicit_low_speed), with the slip stiffness at the static load of each wheel.
-    context = plant.CreateDefaultContext()
-    forward_mass = (
-        1.0
-        / np.linalg.inv(plant.CalcMassMatrix(context))[
-            plant.GetJointByName("deck_x").velocity_start(),
-            plant.GetJointByName("deck_x").velocity_start(),
-        ]
-    )
-    weight = plant.CalcTotalMass(context) * config.gravity_mps2
-    stiffness_sum = len(wheels) * tyre.slip_stiffness(weight / len(wheels))
-    low_speed = implicit_low_speed(
-        tyre.VXLOW, stiffness_sum, forward_mass, config.numerics.time_step_s
-    )
+def _add_tyres(build: BuildContext) -> None:
+    builder, plant, layout, systems = build.builder, build.plant, build.layout, build.systems
     tyres = builder.AddSystem(
         TyreSystem(
-            tyre=tyre,
-            wheels=tuple(wheels),
-            deck=deck_indices,
-            time_step=config.numerics.time_step_s,
-            low_speed_mps=low_speed,
+            tyre=layout.tyre,
+            wheels=layout.wheels,
+            deck=layout.deck,
+            time_step=build.config.numerics.time_step_s,
+            low_speed_mps=layout.low_speed_mps,
         )
     )
-    builder.Connect(plant.get_state_output_port(), tyres.GetInputPort("plant_state"))
+    builder.Connect(plant.get_state_output_port(), tyres.get_plant_state_input_port())
     builder.Connect(
-        systems["powertrain"].get_output_port(), tyres.GetInputPort("wheel_torque_commands")
+        systems["powertrain"].get_output_port(), tyres.get_wheel_torque_commands_input_port()
     )
     # Actuation order of the scooter instance follows the actuators' declaration order.
     scooter = plant.GetModelInstanceByName("scooter")
@@ -278,9 +232,9 @@ def _add_tyres(builder, plant, config, indices: StateIndices, tyre, systems) -> 
     if actuator_joints != [f"{wheel}_wheel_spin" for wheel in WHEELS]:
         raise RuntimeError(f"unexpected scooter actuators {actuator_joints}")
     systems["tyres"] = tyres  # effects' spatial-force hooks may read the tyre forces
-    forces = [tyres.GetOutputPort("spatial_forces")]
+    forces = [tyres.get_spatial_forces_output_port()]
     for effect, values in systems["effects"]:
-        forces += effect.spatial_forces(builder, plant, systems, values, config)
+        forces += effect.spatial_forces(build, values)
     if len(forces) == 1:
         builder.Connect(forces[0], plant.get_applied_spatial_force_input_port())
     else:
@@ -289,11 +243,10 @@ def _add_tyres(builder, plant, config, indices: StateIndices, tyre, systems) -> 
         for number, port in enumerate(forces):
             builder.Connect(port, mux.get_input_port(number))
         builder.Connect(mux.get_output_port(), plant.get_applied_spatial_force_input_port())
-    builder.Connect(tyres.GetOutputPort("axle_torques"), plant.get_actuation_input_port(scooter))
-    systems["tyres"] = tyres
+    builder.Connect(tyres.get_axle_torques_output_port(), plant.get_actuation_input_port(scooter))
 
 
-def _add_sensors(builder, plant, config, systems) -> None:
+def _add_sensors(builder, plant, systems) -> None:
     deck = plant.GetBodyByName("deck")
     X_DS = plant.GetFrameByName("ahrs").GetFixedPoseInBodyFrame()
     accelerometer = builder.AddSystem(
@@ -320,7 +273,7 @@ def _add_loggers(builder, plant, config, systems) -> dict:
         ),
     }
     loggers["tyres"] = LogVectorOutput(
-        systems["tyres"].GetOutputPort("tyre_forces"), builder, period
+        systems["tyres"].get_tyre_forces_output_port(), builder, period
     )
     for name, logger in loggers.items():
         logger.set_name(f"log_{name}")

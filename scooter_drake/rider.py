@@ -351,8 +351,12 @@ def extra_stiffness(config, q0) -> dict:
 # ---------------------------------------------------------------------------------------------
 
 
-def add_rider_systems(builder, plant, config, systems) -> dict:
-    """Controller, implicit-PD desired state, gyroscopes; returns loggers to merge."""
+def add_rider_systems(build) -> dict:
+    """Controller, implicit-PD desired state, gyroscopes; returns loggers to merge.
+
+    ``build`` is the builder's :class:`~scooter_drake.effects.base.BuildContext`; the effects'
+    ``rider_torques`` hooks add to the controller's torques."""
+    builder, plant, config, systems = build.builder, build.plant, build.config, build.systems
     from pydrake.systems.primitives import Adder, ConstantVectorSource, LogVectorOutput
 
     from scooter_drake.systems.imu import add_rider_gyroscopes
@@ -373,7 +377,7 @@ def add_rider_systems(builder, plant, config, systems) -> dict:
     builder.Connect(plant.get_state_output_port(), controller.get_input_port())
     extra_torques = []
     for effect, values in systems.get("effects", ()):
-        extra_torques += effect.rider_torques(builder, plant, systems, values, config)
+        extra_torques += effect.rider_torques(build, values)
     torque = controller.get_output_port()
     if extra_torques:  # effects' torques (e.g. a reflex delay) add to the controller's
         adder = builder.AddSystem(Adder(1 + len(extra_torques), torque.size()))

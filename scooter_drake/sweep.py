@@ -1,7 +1,7 @@
 """Parameter sweeps: a grid or a seeded random sample of braking runs, one table of metrics.
 
 ``scooter-drake sweep SPEC.yaml --out results.parquet`` and :func:`run_sweep` run every point of
-a sweep spec, compute the braking metrics of each run (:mod:`scooter_drake.metrics`) and write
+a sweep spec, compute the braking metrics of each run (:mod:`scooter_drake.evaluation.metrics`) and write
 one tidy table: one row per run, ``run_id``, one column per swept parameter and one per metric
 (SI names), in plan order.
 
@@ -49,7 +49,7 @@ the values of the other parameters, each group of two or more runs simulates its
 run from it (:func:`scooter_drake.simulate.simulate_from`); a group of one is simulated from rest.
 Which way a run goes depends on the whole plan only, so a resumed sweep computes every run
 exactly as an uninterrupted one. Cruises and runs go through
-:func:`scooter_drake.tuning.executors.make_executor` (local processes, or Dask: a scheduler
+:func:`scooter_drake.executors.make_executor` (local processes, or Dask: a scheduler
 address or a ``LocalCluster``).
 
 Resuming. Every finished run is appended (flushed, fsync-ed) to ``<out>.runs.jsonl``, one JSON
@@ -130,7 +130,7 @@ DEFAULT_PLOT_METRICS = ("stopping_distance_m", "mfdd_mps2", "peak_decel_mps2")
 
 def _metric_names() -> tuple[str, ...]:
     """Keys of :func:`braking_metrics` (from a tiny synthetic run)."""
-    from scooter_drake.metrics import braking_metrics
+    from scooter_drake.evaluation.metrics import braking_metrics
 
     t = np.linspace(0.0, 2.0, 21)
     frame = pd.DataFrame({"time_s": t, "speed_mps": np.maximum(5.0 - 5.0 * t, 0.0)})
@@ -209,8 +209,8 @@ def _number(where: str, value: Any) -> float:
 def _load_base(base: Any, folder: Path, where: str) -> SimulationConfig:
     from pydrake.common.yaml import yaml_load_typed
 
-    from scooter_drake.config import load_config
     from scooter_drake.effects import active_effects
+    from scooter_drake.effects import load_checked_config as load_config
 
     if base is None:
         return SimulationConfig()
@@ -531,7 +531,7 @@ def build_config(
 ) -> SimulationConfig:
     """``base`` with the swept ``values`` written (config paths first, then derived ones)."""
     from scooter_drake.effects import active_effects
-    from scooter_drake.tuning.parameters import set_path
+    from scooter_drake.parameters import set_path
 
     config = copy.deepcopy(base)
     derived = []
@@ -575,7 +575,7 @@ def _brakes_used(config: SimulationConfig) -> str:
 
 
 def _metrics(frame: pd.DataFrame, config: SimulationConfig, names: Sequence[str]) -> dict:
-    from scooter_drake.metrics import braking_metrics
+    from scooter_drake.evaluation.metrics import braking_metrics
 
     values = braking_metrics(frame, config.maneuver.t_brake_s, _brakes_used(config))
     out = {}
@@ -622,8 +622,8 @@ def _neutral_key(config: SimulationConfig, base: SimulationConfig) -> str:
 
 
 def _run_task(task: dict) -> dict:
+    from scooter_drake.executors import worker_id
     from scooter_drake.simulate import SimulationDivergedError, simulate, simulate_from
-    from scooter_drake.tuning.executors import worker_id
 
     start = time.perf_counter()
     config = build_config(task["base"], task["parameters"], task["values"])
@@ -763,8 +763,8 @@ def run_sweep(
     """
     from tqdm import tqdm
 
+    from scooter_drake.executors import make_executor
     from scooter_drake.io import write_frame
-    from scooter_drake.tuning.executors import make_executor
 
     spec = spec if isinstance(spec, SweepSpec) else load_spec(spec)
     out = Path(out)

@@ -3,7 +3,7 @@
 # abduction/adduction and intra/extra rotation, both sides alike (12 variables).
 # Lower bounds keep the gains positive; upper bounds keep the joints mobile (well above every
 # Table 6 value: the paper reports its optimum "well within the feasible range").
-# Loaded by scooter_drake.tuning.parameters.ParameterSet.from_yaml.
+# Loaded by scooter_drake.parameters.ParameterSet.from_yaml.
 parameters:
   - {name: ankle_flexion_p, path: model.rider_gains.ankle_flexion.0, lower: 0.1, upper: 60.0, unit: N m/rad}
   - {name: ankle_flexion_d, path: model.rider_gains.ankle_flexion.1, lower: 0.001, upper: 1.0, unit: N m s/rad}

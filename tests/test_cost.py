@@ -12,7 +12,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from scooter_drake.tuning.cost import (
+from scooter_drake.evaluation.cost import (
     DEFAULT_SIGNALS,
     PeakFeatures,
     agreement_table,

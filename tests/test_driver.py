@@ -14,10 +14,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from pydrake.systems.primitives import TrajectorySource
 
+from scooter_drake.schema import braking_level_value
 from scooter_drake.systems.driver import (
     MakeDriverProfile,
     ManeuverParams,
-    braking_level_value,
     commands_at,
 )
 

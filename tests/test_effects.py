@@ -1,4 +1,4 @@
-"""The effect library (scooter_drake/diagnosis/effects): registry, neutral = base model, and each
+"""The effect library (scooter_drake/effects): registry, neutral = base model, and each
 effect's signal against a hand calculation or physical law.
 
 Lumped rider: one base cruise (0.5 s standstill, 9 s acceleration to the 25 km/h cut-off, about
@@ -28,16 +28,16 @@ from pydrake.systems.primitives import (
 from pydrake.trajectories import PiecewisePolynomial
 
 from scooter_drake.config import SimulationConfig, resolve_model_path
-from scooter_drake.diagnosis.effects import (
+from scooter_drake.diagram import MakeScooterDiagram
+from scooter_drake.effects import (
     brake_actuation,
     imu_misalignment,
     neuromuscular_delay,
+    registry,
     road_friction,
     road_grade,
 )
-from scooter_drake.diagnosis.effects._plant import rolling_mass_kg, spin_inertia
-from scooter_drake.diagram import MakeScooterDiagram
-from scooter_drake.effects import registry
+from scooter_drake.layout import rolling_mass_kg
 from scooter_drake.runs.processing import align_body_to_vehicle
 from scooter_drake.simulate import run, set_initial_state, simulate, to_dataframe
 from scooter_drake.systems.tyre import MagicFormulaLongitudinal
@@ -329,7 +329,7 @@ def test_tyre_relaxation_wheel_tyre_mode(cruise):
     for sigma in (0.1, 0.3):
         frame, built, (t, fx, fz) = onset(sigma)
         speed = float(window(frame, T_B, T_B + 0.01).speed_mps.mean())
-        inertia = spin_inertia(built.plant, "rear_wheel_spin")
+        inertia = built.layout.wheels[1].spin_inertia_kgm2  # rear: 1 / (M^-1)_jj
         radius = tyre.UNLOADED_RADIUS - fz[0] / tyre.VERTICAL_STIFFNESS
         omega_n = math.sqrt(tyre.slip_stiffness(fz[0]) * radius**2 / (sigma * inertia))
         zeta = speed / (2 * sigma * omega_n)

@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from scooter_drake.metrics import (
+from scooter_drake.evaluation.metrics import (
     BrakingRequirement,
     MetricSettings,
     braking_metrics,

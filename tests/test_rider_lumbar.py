@@ -12,13 +12,13 @@ import numpy as np
 import pytest
 
 from scooter_drake.config import SimulationConfig, resolve_model_path
-from scooter_drake.diagnosis.effects.lumbar_compliance import (
+from scooter_drake.diagram import MakeScooterDiagram
+from scooter_drake.effects import default_candidates
+from scooter_drake.effects.lumbar_compliance import (
     LUMBAR_RIDER_SDF,
     UPPER_BODY_INERTIA_KGM2,
     LumbarCompliance,
 )
-from scooter_drake.diagram import MakeScooterDiagram
-from scooter_drake.effects import default_candidates
 from scooter_drake.models import rider_geometry as rg
 from scooter_drake.models import rider_sdf
 from scooter_drake.simulate import simulate
@@ -149,7 +149,7 @@ def test_the_neuromuscular_delay_leaves_the_lumbar_joint_instantaneous(plants):
     """The reflex delay acts on the Table 6 gains only; the lumbar gain is a lumped compliance
     (like the extra posture stiffness) and must not be delayed: delaying the whole lumbar
     stiffness made the rider fall over during cruise (kp 200 N m/rad, 37.5 ms)."""
-    from scooter_drake.diagnosis.effects.neuromuscular_delay import reflex_gains
+    from scooter_drake.effects.neuromuscular_delay import reflex_gains
 
     _, lumbar = plants
     config = SimulationConfig()

@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from scooter_drake.targets import (
+from scooter_drake.evaluation.targets import (
     LEVELS,
     SummaryTarget,
     TargetSet,

@@ -106,7 +106,7 @@ SCRIPT = textwrap.dedent(
     """
     import json, os, sys, time
     import numpy as np
-    from scooter_drake.tuning.parameters import Parameter, ParameterSet
+    from scooter_drake.parameters import Parameter, ParameterSet
     from scooter_drake.tuning.problem import TuningProblem
     from scooter_drake.tuning.solvers import solve
 

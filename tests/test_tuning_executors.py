@@ -8,7 +8,7 @@ import time
 import numpy as np
 import pytest
 
-from scooter_drake.tuning.executors import (
+from scooter_drake.executors import (
     DaskExecutor,
     ProcessExecutor,
     SerialExecutor,

@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from scooter_drake.tuning.parameters import Parameter, ParameterSet, get_path, set_path
+from scooter_drake.parameters import Parameter, ParameterSet, get_path, set_path
 
 
 @dataclasses.dataclass

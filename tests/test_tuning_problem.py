@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, ExtractValue, InitializeAutoDiff
 
-from scooter_drake.tuning.parameters import Parameter, ParameterSet
+from scooter_drake.parameters import Parameter, ParameterSet
 from scooter_drake.tuning.problem import TuningProblem
 
 

@@ -16,8 +16,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from scooter_drake.tuning.executors import make_executor
-from scooter_drake.tuning.parameters import Parameter, ParameterSet
+from scooter_drake.executors import make_executor
+from scooter_drake.parameters import Parameter, ParameterSet
 from scooter_drake.tuning.problem import TuningProblem
 from scooter_drake.tuning.solvers import DEFAULT_OPTIONS, restarts, solve
 

@@ -12,13 +12,14 @@ import pandas as pd
 import pytest
 
 from scooter_drake.config import SimulationConfig, dump_config
+from scooter_drake.evaluation.prepared import prepare_run
+from scooter_drake.evaluation.validation import write_report
+from scooter_drake.parameters import Parameter, ParameterSet
 from scooter_drake.runs import read_dataset
 from scooter_drake.runs.rig import RigConfig, run_rig
-from scooter_drake.tuning.objective import BrakingObjective, prepare_run
-from scooter_drake.tuning.parameters import Parameter, ParameterSet
+from scooter_drake.tuning.objective import BrakingObjective
 from scooter_drake.tuning.problem import TuningProblem
 from scooter_drake.tuning.solvers import solve
-from scooter_drake.tuning.validation import write_report
 
 TRUE_REAR_BRAKE_NM = 24.0  # the truth differs from the model's default 30 N m
 SIGNALS = ("ax_deck_mps2", "omega_rear_radps")

@@ -1,6 +1,6 @@
 """Which physical effect is the model missing? Fit each candidate, score it, rank them.
 
-For every candidate effect of the library (:mod:`scooter_drake.diagnosis.effects`) the effect is
+For every candidate effect of the library (:mod:`scooter_drake.effects`) the effect is
 added to the (tuned) model, its one to three parameters are fitted with the rider gains held at
 their tuned values, and the candidate is scored on the fitting runs and on held-out runs.
 
@@ -48,8 +48,8 @@ import pandas as pd
 
 from scooter_drake.config import SimulationConfig
 from scooter_drake.effects import default_candidates, registry
-from scooter_drake.tuning.objective import PreparedRun, with_braking_level
-from scooter_drake.tuning.parameters import Parameter, ParameterSet
+from scooter_drake.evaluation.prepared import PreparedRun, with_braking_level
+from scooter_drake.parameters import Parameter, ParameterSet
 
 BIC_THRESHOLD = 10.0
 HELD_OUT_THRESHOLD = 2.0
@@ -396,7 +396,7 @@ def rank_candidates(
     """
     from tqdm import tqdm
 
-    from scooter_drake.tuning.executors import make_executor
+    from scooter_drake.executors import make_executor
 
     fit_runs, held_out_runs = tuple(fit_runs), tuple(held_out_runs)
     all_runs = fit_runs + held_out_runs

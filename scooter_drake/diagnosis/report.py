@@ -40,11 +40,12 @@ from scooter_drake.diagnosis.attribution import (  # noqa: E402
     refine_onsets,
 )
 from scooter_drake.effects import default_candidates  # noqa: E402
+from scooter_drake.evaluation.prepared import prepare_run  # noqa: E402
+from scooter_drake.evaluation.validation import compare, simulate_levels  # noqa: E402
 from scooter_drake.io import atomic_write, write_frame  # noqa: E402
+from scooter_drake.parameters import ParameterSet  # noqa: E402
 from scooter_drake.runs import read_dataset  # noqa: E402
-from scooter_drake.tuning.objective import prepare_run  # noqa: E402
-from scooter_drake.tuning.parameters import ParameterSet  # noqa: E402
-from scooter_drake.tuning.validation import compare, level_name, simulate_levels  # noqa: E402
+from scooter_drake.schema import level_name  # noqa: E402
 from scooter_drake.viz import save_figure  # noqa: E402
 
 COST_SIGNALS = (

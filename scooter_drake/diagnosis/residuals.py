@@ -5,7 +5,7 @@ Pure numpy / scipy / pandas (no Drake). Three steps, each usable on its own:
 1. :func:`residual_series` - measured minus simulated for each signal, the simulation linearly
    interpolated onto the measured time base after aligning both runs on their own braking
    onset ``t_b`` (time ``t - t_b``), over the whole overlap of the two records (not only the
-   tuning window of :mod:`scooter_drake.tuning.cost`). :func:`aligned_simulation` gives the
+   tuning window of :mod:`scooter_drake.evaluation.cost`). :func:`aligned_simulation` gives the
    model's states and inputs on the same rows, for the phase labels and the feature library.
 2. :func:`phase_labels` - the maneuver phase of every sample (standstill, acceleration, cruise,
    braking onset, braking, lock, stop; thresholds in :class:`PhaseThresholds`).

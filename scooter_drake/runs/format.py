@@ -17,6 +17,21 @@ from typing import Any
 
 import pandas as pd
 
+from scooter_drake.schema import (
+    AXES,
+    BODY_SIGNALS,
+    BRAKING_LEVEL_NAMES,
+    COMMAND_SIGNALS,
+    DECK_SIGNALS,
+    GYRO_SIGNALS,
+    SEGMENTS,
+    SIGNALS,
+    SPEED_SIGNALS,
+    TIME,
+    VEHICLE_SIGNALS,
+    WHEEL_SIGNALS,
+)
+
 __all__ = [
     "AXES",
     "BODY_SIGNALS",
@@ -48,21 +63,6 @@ __all__ = [
 FORMAT_VERSION = 1
 """Version written to (and accepted in) the ``format_version`` key of a sidecar."""
 
-TIME = "time_s"
-SEGMENTS = ("trunk", "upper_arm", "forearm", "thigh", "shank")
-AXES = ("x", "y", "z")
-WHEEL_SIGNALS = ("omega_front_radps", "omega_rear_radps")
-DECK_SIGNALS = ("ax_deck_mps2",)
-GYRO_SIGNALS = tuple(f"gyro_{s}_{a}_radps" for s in SEGMENTS for a in AXES)
-COMMAND_SIGNALS = ("throttle", "brake")
-SPEED_SIGNALS = ("speed_mps",)
-BODY_SIGNALS = GYRO_SIGNALS
-"""Channels recorded by the body acquisition system (IMUs on the rider)."""
-VEHICLE_SIGNALS = WHEEL_SIGNALS + DECK_SIGNALS + COMMAND_SIGNALS + SPEED_SIGNALS
-"""Channels recorded by the vehicle acquisition system (the time base of a run)."""
-SIGNALS = WHEEL_SIGNALS + DECK_SIGNALS + GYRO_SIGNALS + COMMAND_SIGNALS + SPEED_SIGNALS
-"""Every known signal column, in canonical order (``time_s`` excluded)."""
-
 CUSTOM_PREFIX = "x_"
 """Prefix of user-defined extra columns (numeric, no physical range check)."""
 _CUSTOM_RE = re.compile(r"x_[A-Za-z0-9_]+")
@@ -71,9 +71,6 @@ DATA_EXTENSIONS = (".csv", ".parquet", ".pq")
 MIN_SAMPLES = 50
 """Fewest samples accepted in a run (0.25 s at 200 Hz; the 4th-order zero-phase filter needs
 at least 27)."""
-
-BRAKING_LEVEL_NAMES = ("light", "medium", "heavy")
-"""Accepted named braking levels, in increasing order of severity."""
 
 
 def _limits() -> dict[str, tuple[float, float]]:

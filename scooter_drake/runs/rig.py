@@ -25,7 +25,7 @@ from scooter_drake.config import SimulationConfig
 from scooter_drake.runs.format import RunMetadata
 from scooter_drake.runs.io import write_run
 from scooter_drake.runs.sensors import RunVariation, SensorConfig, draw_run_variation
-from scooter_drake.systems.driver import braking_level_value
+from scooter_drake.schema import braking_level_value
 
 # Columns a measurement campaign records (the commands and the true speed are not measured).
 NOT_MEASURED = ("throttle", "brake", "speed_mps")

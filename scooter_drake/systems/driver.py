@@ -17,26 +17,7 @@ import numpy as np
 from pydrake.systems.primitives import TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
-BRAKING_LEVELS = {"heavy": 1.0, "medium": 0.5, "light": 0.2}
 STEP_WIDTH_S = 1e-6  # duration of the command steps at t_b [s], far below any time step
-
-
-def braking_level_value(level: str | float) -> float:
-    """S_b for a named level (heavy, medium, light) or a number in [0, 1]."""
-    if isinstance(level, str):
-        key = level.strip().lower()
-        if key in BRAKING_LEVELS:
-            return BRAKING_LEVELS[key]
-        try:
-            level = float(key)
-        except ValueError:
-            raise ValueError(
-                f"braking level {level!r}: expected heavy, medium, light or a number in [0, 1]"
-            ) from None
-    value = float(level)
-    if not (math.isfinite(value) and 0.0 <= value <= 1.0):
-        raise ValueError(f"braking level {level!r}: must be in [0, 1]")
-    return value
 
 
 @dataclasses.dataclass

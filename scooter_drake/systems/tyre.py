@@ -388,8 +388,78 @@ class DeckIndices:
     num_velocities: int
 
 
-# Per-wheel layout of the tyre_forces output.
-TYRE_FORCE_FIELDS = ("fx_N", "fz_N", "slip", "omega_abs_radps", "brake_torque_Nm")
+# Per-wheel columns of the tyre step (the system's cache entry); the first five are the
+# tyre_forces output, per wheel.
+STEP_COLUMNS = (
+    "fx_N",  # longitudinal road force on the tyre, + forward
+    "fz_N",  # normal load of the radial spring
+    "slip",  # slip ratio of the end-of-step spin, -1 locked
+    "omega_abs_radps",  # absolute wheel spin rate at the end of the step
+    "brake_torque_Nm",  # realised brake friction torque about the axle
+    "axle_torque_Nm",  # drive + brake torque through the plant's actuation input
+    "contact_radius_m",  # hub height over the road, capped at the unloaded radius
+)
+TYRE_FORCE_FIELDS = STEP_COLUMNS[:5]
+FX, FZ, SLIP, OMEGA, BRAKE, AXLE, RADIUS = range(len(STEP_COLUMNS))
+
+
+@dataclasses.dataclass(frozen=True)
+class HubKinematics:
+    """A wheel hub's planar motion from the deck state (exact: the deck moves in x-z only)."""
+
+    height_m: float  # hub height over the road
+    forward_speed_mps: float  # hub velocity along x
+    vertical_speed_mps: float  # hub velocity along z
+    pitch_rate_radps: float  # deck pitch rate (the wheel spin is relative to the deck)
+    radius_m: float  # rolling radius: the hub height, capped at the unloaded radius
+
+
+def hub_kinematics(state, deck: DeckIndices, wheel: WheelGeometry, unloaded_radius_m: float):
+    """:class:`HubKinematics` of ``wheel`` from the plant state ``state`` = [q; v].
+
+    The hub sits at p_DH in the deck frame D, rotated about +y by the pitch:
+    r = R_y(pitch) p_DH, v_hub = v_D + w x r with w = pitch_rate * y.
+    """
+    nq = deck.num_positions
+    pitch, pitch_rate = state[deck.pitch], state[nq + deck.pitch]
+    c, s = math.cos(pitch), math.sin(pitch)
+    hx, hz = wheel.hub_in_deck_x_m, wheel.hub_in_deck_z_m
+    r_x, r_z = c * hx + s * hz, -s * hx + c * hz
+    height = state[deck.z] + r_z
+    return HubKinematics(
+        height_m=height,
+        forward_speed_mps=state[nq + deck.x] + pitch_rate * r_z,
+        vertical_speed_mps=state[nq + deck.z] - pitch_rate * r_x,
+        pitch_rate_radps=pitch_rate,
+        radius_m=min(height, unloaded_radius_m),
+    )
+
+
+def contact_point_in_tyre(angle_rad: float, radius_m: float) -> np.ndarray:
+    """The contact point ``radius_m`` below the hub, in the tyre body's frame B, rotated about y
+    by ``angle_rad`` = pitch + spin angle: p_BoBq_B = R_WB^T (0, 0, -radius), R_WB = R_y(angle)."""
+    return np.array([math.sin(angle_rad) * radius_m, 0.0, -math.cos(angle_rad) * radius_m])
+
+
+def tyre_spatial_force(
+    wheel: WheelGeometry,
+    angle_rad: float,
+    radius_m: float,
+    fx_N: float,
+    fz_N: float,
+    torque_Nm: float = 0.0,
+) -> ExternallyAppliedSpatialForce:
+    """Force (fx, 0, fz) at the contact point and moment (0, torque, 0) on the tyre body [world]."""
+    force = ExternallyAppliedSpatialForce()
+    force.body_index = wheel.tyre_body_index
+    force.p_BoBq_B = contact_point_in_tyre(angle_rad, radius_m)
+    force.F_Bq_W = SpatialForce(np.array([0.0, torque_Nm, 0.0]), np.array([fx_N, 0.0, fz_N]))
+    return force
+
+
+def spatial_force_list_value(forces=()):
+    """An abstract value holding a list of ExternallyAppliedSpatialForce (an output's model)."""
+    return Value[list[ExternallyAppliedSpatialForce]](list(forces))
 
 
 class TyreSystem(LeafSystem):
@@ -439,72 +509,69 @@ class TyreSystem(LeafSystem):
             "plant_state", deck.num_positions + deck.num_velocities
         )
         self._command_port = self.DeclareVectorInputPort("wheel_torque_commands", 2 * n)
-        # Per wheel: fx, fz, slip, omega_abs, brake torque, axle torque, contact radius.
         self._cache = self.DeclareCacheEntry(
-            "tyre step",
+            "tyre step",  # per wheel, STEP_COLUMNS
             ValueProducer(
-                allocate=lambda: AbstractValue.Make(np.zeros((n, 7))), calc=self._CalcStep
+                allocate=lambda: AbstractValue.Make(np.zeros((n, len(STEP_COLUMNS)))),
+                calc=self._CalcStep,
             ),
             {self.all_input_ports_ticket()},
         )
-        self.DeclareAbstractOutputPort(
+        self._spatial_forces_port = self.DeclareAbstractOutputPort(
             "spatial_forces",
-            lambda: Value[list[ExternallyAppliedSpatialForce]]([]),
+            spatial_force_list_value,
             self._CalcSpatialForces,
             {self._cache.ticket()},
         )
-        self.DeclareVectorOutputPort(
+        self._axle_torques_port = self.DeclareVectorOutputPort(
             "axle_torques", n, self._CalcAxleTorques, {self._cache.ticket()}
         )
-        self.DeclareVectorOutputPort(
+        self._tyre_forces_port = self.DeclareVectorOutputPort(
             "tyre_forces", len(TYRE_FORCE_FIELDS) * n, self._CalcTyreForces, {self._cache.ticket()}
         )
 
+    def get_plant_state_input_port(self):
+        return self._state_port
+
+    def get_wheel_torque_commands_input_port(self):
+        return self._command_port
+
+    def get_spatial_forces_output_port(self):
+        return self._spatial_forces_port
+
+    def get_axle_torques_output_port(self):
+        return self._axle_torques_port
+
+    def get_tyre_forces_output_port(self):
+        return self._tyre_forces_port
+
     def _CalcStep(self, context, value):
-        deck = self._deck
         tyre = self._tyre
         state = self._state_port.Eval(context).tolist()
         commands = self._command_port.Eval(context).tolist()
-        nq = deck.num_positions
-        z = state[deck.z]
-        pitch = state[deck.pitch]
-        vx = state[nq + deck.x]
-        vz = state[nq + deck.z]
-        pitch_rate = state[nq + deck.pitch]
-        c, s = math.cos(pitch), math.sin(pitch)
+        nq = self._deck.num_positions
         out = value.get_mutable_value()
         for i, wheel in enumerate(self._wheels):
             omega_rel = state[nq + wheel.index_spin]
             drive, capacity = commands[2 * i], commands[2 * i + 1]
-            if not math.isfinite(z + pitch + vx + vz + pitch_rate + omega_rel + drive + capacity):
-                raise RuntimeError(
-                    f"{wheel.name} tyre: non-finite input at t = {context.get_time():.4f} s "
-                    f"(deck z = {z} m, pitch = {pitch} rad, vx = {vx} m/s, vz = {vz} m/s, "
-                    f"pitch rate = {pitch_rate} rad/s, wheel spin = {omega_rel} rad/s, drive "
-                    f"torque = {drive} N m, brake capacity = {capacity} N m): diverged"
-                )
-            # Hub position and velocity from the planar deck state (rotation about +y by pitch):
-            # r = R_y(pitch) p_DH, v_hub = v_D + w x r with w = pitch_rate * y.
-            hx, hz = wheel.hub_in_deck_x_m, wheel.hub_in_deck_z_m
-            r_x, r_z = c * hx + s * hz, -s * hx + c * hz
-            hub_z = z + r_z
-            hub_vx = vx + pitch_rate * r_z
-            hub_vz = vz - pitch_rate * r_x
-            deflection = tyre.UNLOADED_RADIUS - hub_z
+            self._check_finite(context, wheel, state, omega_rel, drive, capacity)
+            hub = hub_kinematics(state, self._deck, wheel, tyre.UNLOADED_RADIUS)
+            deflection = tyre.UNLOADED_RADIUS - hub.height_m
             if deflection > 0.0:
-                fz = tyre.VERTICAL_STIFFNESS * deflection - tyre.VERTICAL_DAMPING * hub_vz
+                fz = tyre.VERTICAL_STIFFNESS * deflection - tyre.VERTICAL_DAMPING * (
+                    hub.vertical_speed_mps
+                )
                 fz = max(fz, 0.0)
             else:
                 fz = 0.0
-            radius = min(hub_z, tyre.UNLOADED_RADIUS)
             step = solve_wheel_spin(
                 tyre,
                 omega_rel=omega_rel,
-                pitch_rate=pitch_rate,
-                forward_speed=hub_vx,
+                pitch_rate=hub.pitch_rate_radps,
+                forward_speed=hub.forward_speed_mps,
                 fz=fz,
-                rolling_radius=radius,
-                lever_arm=radius,
+                rolling_radius=hub.radius_m,
+                lever_arm=hub.radius_m,
                 spin_inertia=wheel.spin_inertia_kgm2,
                 time_step=self._time_step,
                 drive_torque=drive,
@@ -514,16 +581,28 @@ class TyreSystem(LeafSystem):
             if not math.isfinite(step.fx) or fz > 1e5:
                 raise RuntimeError(
                     f"{wheel.name} tyre: force diverged at t = {context.get_time():.4f} s "
-                    f"(fx = {step.fx} N, fz = {fz} N, hub height = {hub_z} m)"
+                    f"(fx = {step.fx} N, fz = {fz} N, hub height = {hub.height_m} m)"
                 )
             row = out[i]
-            row[0] = step.fx
-            row[1] = fz
-            row[2] = step.slip
-            row[3] = step.omega_rel_next + pitch_rate
-            row[4] = step.brake_torque
-            row[5] = drive + step.brake_torque
-            row[6] = radius
+            row[FX] = step.fx
+            row[FZ] = fz
+            row[SLIP] = step.slip
+            row[OMEGA] = step.omega_rel_next + hub.pitch_rate_radps
+            row[BRAKE] = step.brake_torque
+            row[AXLE] = drive + step.brake_torque
+            row[RADIUS] = hub.radius_m
+
+    def _check_finite(self, context, wheel, state, omega_rel, drive, capacity) -> None:
+        deck, nq = self._deck, self._deck.num_positions
+        z, pitch = state[deck.z], state[deck.pitch]
+        vx, vz, pitch_rate = state[nq + deck.x], state[nq + deck.z], state[nq + deck.pitch]
+        if not math.isfinite(z + pitch + vx + vz + pitch_rate + omega_rel + drive + capacity):
+            raise RuntimeError(
+                f"{wheel.name} tyre: non-finite input at t = {context.get_time():.4f} s "
+                f"(deck z = {z} m, pitch = {pitch} rad, vx = {vx} m/s, vz = {vz} m/s, "
+                f"pitch rate = {pitch_rate} rad/s, wheel spin = {omega_rel} rad/s, drive "
+                f"torque = {drive} N m, brake capacity = {capacity} N m): diverged"
+            )
 
     def _CalcSpatialForces(self, context, output):
         result = self._cache.Eval(context)
@@ -531,20 +610,14 @@ class TyreSystem(LeafSystem):
         pitch = state[self._deck.pitch]
         forces = []
         for i, wheel in enumerate(self._wheels):
-            # Contact point `radius` below the hub in world; the tyre body B is rotated about y
-            # by pitch + spin angle: p_BoBq_B = R_WB^T (0, 0, -radius), R_WB = R_y(angle).
             angle = pitch + state[wheel.index_spin]
-            radius = result[i, 6]
-            c, s = math.cos(angle), math.sin(angle)
-            force = ExternallyAppliedSpatialForce()
-            force.body_index = wheel.tyre_body_index
-            force.p_BoBq_B = np.array([s * radius, 0.0, -c * radius])
-            force.F_Bq_W = SpatialForce(np.zeros(3), np.array([result[i, 0], 0.0, result[i, 1]]))
-            forces.append(force)
+            forces.append(
+                tyre_spatial_force(wheel, angle, result[i, RADIUS], result[i, FX], result[i, FZ])
+            )
         output.set_value(forces)
 
     def _CalcAxleTorques(self, context, output: BasicVector):
-        output.SetFromVector(self._cache.Eval(context)[:, 5])
+        output.SetFromVector(self._cache.Eval(context)[:, AXLE])
 
     def _CalcTyreForces(self, context, output: BasicVector):
-        output.SetFromVector(self._cache.Eval(context)[:, :5].ravel())
+        output.SetFromVector(self._cache.Eval(context)[:, : len(TYRE_FORCE_FIELDS)].ravel())

@@ -1,10 +1,10 @@
 """Model tuning: the paper's cost (Eq. 4-9), tuning variables, problem, solvers, executors.
 
-Submodules: :mod:`~scooter_drake.tuning.cost`, :mod:`~scooter_drake.tuning.parameters`,
+Submodules: :mod:`~scooter_drake.evaluation.cost`, :mod:`~scooter_drake.parameters`,
 :mod:`~scooter_drake.tuning.problem`, :mod:`~scooter_drake.tuning.solvers`,
-:mod:`~scooter_drake.tuning.executors`, :mod:`~scooter_drake.tuning.checkpoint`.
+:mod:`~scooter_drake.executors`, :mod:`~scooter_drake.tuning.checkpoint`.
 
-The names below are imported lazily, so that ``import scooter_drake.tuning.cost`` (or a worker
+The names below are imported lazily, so that ``import scooter_drake.evaluation.cost`` (or a worker
 process unpickling an objective) does not import pydrake, pymoo or dask.
 """
 

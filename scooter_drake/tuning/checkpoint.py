@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from scooter_drake.tuning.executors import Executor, SerialExecutor, timed_call, worker_id
+from scooter_drake.executors import Executor, SerialExecutor, timed_call, worker_id
 
 __all__ = [
     "EvaluationLog",

@@ -25,7 +25,7 @@ from pydrake.autodiffutils import AutoDiffXd, ExtractValue
 from pydrake.solvers import MathematicalProgram
 from pydrake.symbolic import Variable
 
-from scooter_drake.tuning.parameters import ParameterSet
+from scooter_drake.parameters import ParameterSet
 
 __all__ = ["TuningProblem"]
 

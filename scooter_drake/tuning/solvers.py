@@ -57,8 +57,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from scooter_drake.executors import Executor
 from scooter_drake.tuning.checkpoint import BatchEvaluator, EvaluationLog
-from scooter_drake.tuning.executors import Executor
 from scooter_drake.tuning.problem import TuningProblem
 
 __all__ = [
@@ -670,7 +670,7 @@ def solve(
         Seeds every random choice; with the same seed, problem and options, a run requests the
         same sequence of points (which is what lets a checkpointed rerun replay its log).
     executor : Executor, optional
-        From :func:`~scooter_drake.tuning.executors.make_executor`; default in-process serial.
+        From :func:`~scooter_drake.executors.make_executor`; default in-process serial.
         The caller owns (and closes) it.
     checkpoint_path : str or Path, optional
         Append-only evaluation log; points already in it are not recomputed.

@@ -5,12 +5,15 @@ import time
 from pathlib import Path
 
 from scooter_drake.config import SimulationConfig, dump_config, load_config, model_directory
+from scooter_drake.effects import load_checked_config
+from scooter_drake.evaluation.cost import DEFAULT_SIGNALS, DEFAULT_WINDOW_S
+from scooter_drake.evaluation.prepared import prepare_run
+from scooter_drake.evaluation.validation import default_validation_config, write_report
 from scooter_drake.io import atomic_write
+from scooter_drake.parameters import ParameterSet
 from scooter_drake.runs import read_dataset
-from scooter_drake.tuning.cost import DEFAULT_SIGNALS, DEFAULT_WINDOW_S
-from scooter_drake.tuning.objective import BrakingObjective, prepare_run
-from scooter_drake.tuning.parameters import ParameterSet
-from scooter_drake.tuning.validation import default_validation_config, level_name, write_report
+from scooter_drake.schema import level_name
+from scooter_drake.tuning.objective import BrakingObjective
 
 DEFAULT_PARAMETERS = "tuning_parameters.yaml"  # in the model folder (sdf/)
 
@@ -20,7 +23,7 @@ def load_model(path: str | Path | None) -> SimulationConfig:
     the anatomical rider (the body signals need it)."""
     if path is None:
         return default_validation_config(load_config(None))
-    return load_config(path)
+    return load_checked_config(path)
 
 
 def load_parameters(path: str | Path | None) -> ParameterSet:
@@ -66,7 +69,7 @@ def tune(
     parameter set, a simulation config YAML loadable by ``simulate --config``) and the report
     folder ``<out stem>_report/`` are written at the end.
     """
-    from scooter_drake.tuning.executors import make_executor
+    from scooter_drake.executors import make_executor
     from scooter_drake.tuning.problem import TuningProblem
     from scooter_drake.tuning.solvers import solve
 

@@ -14,7 +14,7 @@ Scoring follows the u and v terms of the paper's Eq. 5, per level and signal::
 
 and, where a ``tau`` target is given (or both ``time_of_max`` and ``time_of_min``, from which
 ``tau = time_of_max - time_of_min``, Eq. 9, is derived), ``eps_tau = min(|tau_n - tau_e| /
-|tau_e|, 1)``. Zero denominators follow :func:`scooter_drake.tuning.cost.saturated_ratio`.
+|tau_e|, 1)``. Zero denominators follow :func:`scooter_drake.evaluation.cost.saturated_ratio`.
 Times (``time_of_*``) are relative to the braking instant ``t_b`` [s].
 """
 
@@ -29,7 +29,8 @@ import numpy as np
 import pandas as pd
 import yaml
 
-from scooter_drake.tuning.cost import TIME_COLUMN, peak_features, saturated_ratio
+from scooter_drake.evaluation.cost import TIME_COLUMN, peak_features, saturated_ratio
+from scooter_drake.schema import LEVELS
 
 __all__ = [
     "LEVELS",
@@ -46,8 +47,6 @@ __all__ = [
     "score_targets",
 ]
 
-#: Braking levels of the paper (S_b = 1, 0.5, 0.2).
-LEVELS: tuple[str, ...] = ("heavy", "medium", "light")
 #: Allowed statistics of a target.
 STATISTICS: tuple[str, ...] = ("max", "min", "time_of_max", "time_of_min", "tau")
 #: Signals whose peaks the paper reports (trunk omega_y, thigh omega_z, shank omega_z).
@@ -314,7 +313,7 @@ def features_from_simulation(
 ) -> pd.DataFrame:
     """Summary statistics of a run over ``[t_b, t_b + window_s]``, comparable to targets.
 
-    Peaks are those of Eq. 6, 7, 9 (:func:`scooter_drake.tuning.cost.peak_features`, raw
+    Peaks are those of Eq. 6, 7, 9 (:func:`scooter_drake.evaluation.cost.peak_features`, raw
     samples, first occurrence on ties).
 
     Parameters

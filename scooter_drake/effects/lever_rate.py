@@ -16,7 +16,7 @@ import numpy as np
 from pydrake.systems.primitives import TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
-from scooter_drake.effects import Effect, EffectParameter, register
+from scooter_drake.effects.base import Effect, EffectParameter, register
 from scooter_drake.systems.driver import command_trajectory
 
 
@@ -34,11 +34,11 @@ class LeverRate(Effect):
     )
     signals = ("ax_deck_mps2", "gyro_thigh_z_radps", "gyro_shank_z_radps")
 
-    def command_filter(self, builder, commands_port, values, config):
+    def command_filter(self, build, commands_port, values):
         full = float(values["full_lever_time_s"])
         if full <= 0.0:
             return commands_port
-        maneuver = config.maneuver
+        maneuver = build.config.maneuver
         t_b, level = maneuver.t_brake_s, maneuver.braking_level
         base = command_trajectory(maneuver)  # [S_a, S_b]; only S_b after t_b changes
         times = [t for t in base.get_segment_times() if t < t_b - 1e-5]
@@ -47,7 +47,7 @@ class LeverRate(Effect):
             if t > times[-1] + 1e-9:
                 times.append(t)
                 samples.append(np.array([0.0, min(level, (t - t_b) / full)]))
-        source = builder.AddSystem(
+        source = build.builder.AddSystem(
             TrajectorySource(PiecewisePolynomial.FirstOrderHold(times, np.array(samples).T))
         )
         source.set_name("driver_lever_rate")

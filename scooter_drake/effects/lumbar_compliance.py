@@ -21,7 +21,7 @@ import dataclasses
 import math
 
 from scooter_drake.config import PACKAGE_PREFIX
-from scooter_drake.effects import Effect, EffectParameter, register
+from scooter_drake.effects.base import Effect, EffectParameter, register
 
 LUMBAR_RIDER_SDF = PACKAGE_PREFIX + "rider_lumbar.sdf"
 UPPER_BODY_INERTIA_KGM2 = 4.94  # about the lumbar axis, Table 5 posture (rider_params.yaml)

@@ -7,7 +7,7 @@ trunk w_y, thigh w_z, shank w_z (``gyro_<segment>_<axis>_radps``); other axes ar
 columns (the lumped rider).
 """
 
-from scooter_drake.effects import Effect, EffectParameter, register
+from scooter_drake.effects.base import Effect, EffectParameter, register
 
 BIASED_COLUMNS = {
     "trunk_y_radps": "gyro_trunk_y_radps",

@@ -23,7 +23,7 @@ import tempfile
 from pathlib import Path
 
 from scooter_drake.config import resolve_model_path
-from scooter_drake.effects import Effect, EffectParameter, register
+from scooter_drake.effects.base import Effect, EffectParameter, register
 from scooter_drake.io import content_addressed_file
 
 CACHE_SUBDIR = ("scooter_drake", "tyres")

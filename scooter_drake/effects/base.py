@@ -1,35 +1,32 @@
-"""Extension point for physical effects the base model lacks (the diagnosis' candidates).
+"""The base class of a physical effect, its bounded parameters and the registration decorator.
 
-An effect is a small, self-contained addition to the model with one to three bounded
-parameters. Its parameters live in the simulation config, ``config.effects[name][param]``, so an
-augmented model is an ordinary config (loadable by ``simulate``, ``tune``, ``validate``), and the
-effect's parameters are tuned like any other (paths ``effects.<name>.<param>``).
-
-An effect acts through any of five hooks, each a no-op by default:
-
-* :meth:`Effect.configure` - change the config before the diagram is built (e.g. road grade
-  tilts gravity, a tyre scaling factor);
-* :meth:`Effect.command_filter` - insert systems between the rider's commands [S_a, S_b] and the
-  powertrain (e.g. brake dead time and lag);
-* :meth:`Effect.spatial_forces` - add systems whose ExternallyAppliedSpatialForce outputs act on
-  the plant (e.g. aerodynamic drag);
-* :meth:`Effect.rider_torques` - add systems whose outputs are added to the rider's joint
-  torques (e.g. a neuromuscular delay of the reflex part of the joint control);
-* :meth:`Effect.measure` - transform the simulated DataFrame as a sensor would (gyro bias, IMU
-  misalignment, time offset between acquisition systems).
-
-Effects register themselves with :func:`register`; the candidates of the diagnosis live one per
-file in :mod:`scooter_drake.diagnosis.effects` and are found by importing that package. Adding an
-effect is adding a file there: the builder (``diagram.py``) and ``simulate.py`` call the hooks
-of whatever ``config.effects`` names and need no edit.
+Nothing here imports an effect: the effect files import this module, and the package's
+``__init__`` discovers them (see :mod:`scooter_drake.effects`).
 """
 
+from __future__ import annotations
+
 import dataclasses
-import importlib
 import math
 from typing import ClassVar
 
-EFFECTS_PACKAGE = "scooter_drake.diagnosis.effects"
+
+@dataclasses.dataclass
+class BuildContext:
+    """What an effect's build hooks see: the builder and the finalized plant, the one
+    :class:`~scooter_drake.layout.PlantLayout`, the config being built (after every effect's
+    :meth:`Effect.configure`) and the systems added so far, by name (``driver``,
+    ``powertrain``, ``tyres``, ``rider``, ...; a hook may add its own under its effect name)."""
+
+    builder: object  # pydrake DiagramBuilder
+    plant: object  # pydrake MultibodyPlant, finalized
+    layout: object  # scooter_drake.layout.PlantLayout
+    config: object  # scooter_drake.config.SimulationConfig
+    systems: dict
+
+    def tyre_forces_output_port(self):
+        """The base tyre system's ``tyre_forces`` output (TYRE_FORCE_FIELDS per wheel)."""
+        return self.systems["tyres"].get_tyre_forces_output_port()
 
 
 @dataclasses.dataclass(frozen=True)
@@ -69,13 +66,16 @@ class Effect:
     def configure(self, config, values: dict):
         return config
 
-    def command_filter(self, builder, commands_port, values: dict, config):
+    def command_filter(self, build: BuildContext, commands_port, values: dict):
+        """An output port carrying the filtered [S_a, S_b] (``commands_port`` if unchanged)."""
         return commands_port
 
-    def spatial_forces(self, builder, plant, systems: dict, values: dict, config) -> list:
+    def spatial_forces(self, build: BuildContext, values: dict) -> list:
+        """Output ports of ExternallyAppliedSpatialForce lists that act on the plant."""
         return []
 
-    def rider_torques(self, builder, plant, systems: dict, values: dict, config) -> list:
+    def rider_torques(self, build: BuildContext, values: dict) -> list:
+        """Output ports of torques added to the rider's actuated joints (actuator order)."""
         return []
 
     def measure(self, frame, values: dict, config):
@@ -118,28 +118,3 @@ def register(cls: type[Effect]) -> type[Effect]:
         raise ValueError(f"effect name {cls.name!r} missing or already registered")
     _REGISTRY[cls.name] = cls
     return cls
-
-
-def registry() -> dict[str, type[Effect]]:
-    """All registered effects (importing the candidate package first)."""
-    importlib.import_module(EFFECTS_PACKAGE)
-    return dict(_REGISTRY)
-
-
-def default_candidates() -> list[str]:
-    """Names of the effects the diagnosis offers when no candidates are named, sorted."""
-    return sorted(name for name, cls in registry().items() if cls.offered_by_default)
-
-
-def active_effects(config) -> list[tuple[Effect, dict[str, float]]]:
-    """The effects ``config.effects`` names, instantiated, with validated parameter values."""
-    if not getattr(config, "effects", None):
-        return []
-    known = registry()
-    active = []
-    for name, values in config.effects.items():
-        if name not in known:
-            raise ValueError(f"config effects: unknown effect {name!r}; known: {sorted(known)}")
-        cls = known[name]
-        active.append((cls(), cls.validate(values or {})))
-    return active

@@ -36,8 +36,8 @@ from pydrake.multibody.plant import ExternallyAppliedSpatialForce
 from pydrake.multibody.tree import BodyIndex
 from pydrake.systems.primitives import ConstantValueSource
 
-from scooter_drake.diagnosis.effects._plant import spatial_force_list_value
-from scooter_drake.effects import Effect, EffectParameter, register
+from scooter_drake.effects.base import Effect, EffectParameter, register
+from scooter_drake.systems.tyre import spatial_force_list_value
 
 
 def slope_gravity_forces(plant, grade_rad: float, g_mps2: float) -> list:
@@ -75,14 +75,14 @@ class RoadGrade(Effect):
     )
     signals = ("speed_mps", "ax_deck_mps2", "omega_front_radps", "omega_rear_radps")
 
-    def spatial_forces(self, builder, plant, systems, values, config):
+    def spatial_forces(self, build, values):
         grade = values["grade_rad"]
         if grade == 0.0:
             return []
-        forces = slope_gravity_forces(plant, grade, config.gravity_mps2)
-        source = builder.AddSystem(ConstantValueSource(spatial_force_list_value(forces)))
+        forces = slope_gravity_forces(build.plant, grade, build.config.gravity_mps2)
+        source = build.builder.AddSystem(ConstantValueSource(spatial_force_list_value(forces)))
         source.set_name("road_grade")
-        systems[self.name] = source
+        build.systems[self.name] = source
         return [source.get_output_port()]
 
     def measure(self, frame, values, config):

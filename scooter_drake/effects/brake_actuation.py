@@ -33,7 +33,7 @@ from pydrake.systems.primitives import (
     Multiplexer,
 )
 
-from scooter_drake.effects import Effect, EffectParameter, register
+from scooter_drake.effects.base import Effect, EffectParameter, register
 
 
 def delay_split(dead_time_s: float, step_s: float) -> tuple[int, float]:
@@ -87,11 +87,12 @@ class BrakeActuation(Effect):
         "gyro_shank_z_radps",
     )
 
-    def command_filter(self, builder, commands_port, values, config):
+    def command_filter(self, build, commands_port, values):
         dead, tau = values["dead_time_s"], values["time_constant_s"]
         if dead == 0.0 and tau == 0.0:
             return commands_port
-        step = config.numerics.time_step_s
+        builder = build.builder
+        step = build.config.numerics.time_step_s
         whole, fraction = delay_split(dead, step)
         split = builder.AddSystem(Demultiplexer(2))
         split.set_name("brake_actuation_split")

@@ -29,8 +29,8 @@ import numpy as np
 from pydrake.systems.primitives import AffineSystem, DiscreteTimeDelay, MatrixGain, Multiplexer
 
 from scooter_drake.config import TUNED_RIDER_DOFS
-from scooter_drake.diagnosis.effects.brake_actuation import delay_split
-from scooter_drake.effects import Effect, EffectParameter, register
+from scooter_drake.effects.base import Effect, EffectParameter, register
+from scooter_drake.effects.brake_actuation import delay_split
 
 
 def reflex_gains(plant, rider_instance, config) -> tuple[list[str], np.ndarray, np.ndarray]:
@@ -116,8 +116,10 @@ class NeuromuscularDelay(Effect):
     )
     signals = ("gyro_trunk_y_radps", "gyro_thigh_z_radps", "gyro_shank_z_radps")
 
-    def rider_torques(self, builder, plant, systems, values, config):
+    def rider_torques(self, build, values):
         if values["delay_s"] == 0.0:
             return []
-        port = add_delayed_reflex(builder, plant, systems["rider"], config, values["delay_s"])
+        port = add_delayed_reflex(
+            build.builder, build.plant, build.systems["rider"], build.config, values["delay_s"]
+        )
         return [port]

@@ -19,7 +19,7 @@ import math
 
 import numpy as np
 
-from scooter_drake.effects import Effect, EffectParameter, register
+from scooter_drake.effects.base import Effect, EffectParameter, register
 
 
 def deck_z_specific_force(frame, g_mps2: float) -> np.ndarray:

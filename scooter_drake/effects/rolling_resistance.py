@@ -21,15 +21,10 @@ from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import ExternallyAppliedSpatialForce
 from pydrake.systems.framework import LeafSystem
 
-from scooter_drake.config import resolve_model_path
-from scooter_drake.diagnosis.effects._plant import spatial_force_list_value, tyre_system
-from scooter_drake.diagram import WHEELS
-from scooter_drake.effects import Effect, EffectParameter, register
-from scooter_drake.systems.tyre import TYRE_FORCE_FIELDS, MagicFormulaLongitudinal
+from scooter_drake.effects.base import Effect, EffectParameter, register
+from scooter_drake.systems.tyre import FZ, OMEGA, TYRE_FORCE_FIELDS, spatial_force_list_value
 
 SMOOTHING_SPEED_MPS = 0.1  # circumferential speed below which the moment fades linearly to 0
-_FZ = TYRE_FORCE_FIELDS.index("fz_N")
-_OMEGA = TYRE_FORCE_FIELDS.index("omega_abs_radps")
 
 
 def rolling_moment_Nm(crr: float, fz_N: float, omega_abs_radps: float, tyre) -> float:
@@ -63,7 +58,7 @@ class RollingResistanceMoment(LeafSystem):
         forces = []
         for i, body in enumerate(self._bodies):
             moment = rolling_moment_Nm(
-                self._crr, data[fields * i + _FZ], data[fields * i + _OMEGA], self._tyre
+                self._crr, data[fields * i + FZ], data[fields * i + OMEGA], self._tyre
             )
             force = ExternallyAppliedSpatialForce()
             force.body_index = body
@@ -82,19 +77,16 @@ class RollingResistance(Effect):
     )
     signals = ("speed_mps", "ax_deck_mps2", "omega_front_radps", "omega_rear_radps")
 
-    def spatial_forces(self, builder, plant, systems, values, config):
+    def spatial_forces(self, build, values):
         if values["crr"] == 0.0:
             return []
-        tyre = MagicFormulaLongitudinal.from_tir(resolve_model_path(config.model.tyre_file))
-        system = builder.AddSystem(
+        system = build.builder.AddSystem(
             RollingResistanceMoment(
                 crr=values["crr"],
-                tyre=tyre,
-                tyre_body_indices=[plant.GetBodyByName(f"{w}_tyre").index() for w in WHEELS],
+                tyre=build.layout.tyre,
+                tyre_body_indices=build.layout.tyre_body_indices,
             )
         )
-        builder.Connect(
-            tyre_system(builder, systems).GetOutputPort("tyre_forces"), system.get_input_port()
-        )
-        systems[self.name] = system
+        build.builder.Connect(build.tyre_forces_output_port(), system.get_input_port())
+        build.systems[self.name] = system
         return [system.get_output_port()]

@@ -15,7 +15,7 @@ the held ends). Only the ``gyro_*`` columns move; no-op without them.
 
 import numpy as np
 
-from scooter_drake.effects import Effect, EffectParameter, register
+from scooter_drake.effects.base import Effect, EffectParameter, register
 
 
 def body_columns(frame) -> list[str]:

@@ -15,7 +15,7 @@ from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import ExternallyAppliedSpatialForce
 from pydrake.systems.framework import LeafSystem
 
-from scooter_drake.effects import Effect, EffectParameter, register
+from scooter_drake.effects.base import Effect, EffectParameter, register
 
 AIR_DENSITY_KGPM3 = 1.2  # at 20 degC, sea level
 
@@ -57,21 +57,22 @@ class AeroDrag(Effect):
     parameters = (EffectParameter("cda_m2", "m^2", 0.0, 1.5, 0.0, "drag area Cd * A"),)
     signals = ("ax_deck_mps2", "omega_front_radps", "omega_rear_radps")
 
-    def spatial_forces(self, builder, plant, systems, values, config):
+    def spatial_forces(self, build, values):
         if values["cda_m2"] == 0.0:
             return []
-        com_height = config.model.lumped_rider_com_in_deck_m[2]  # rider CoM above the deck frame
-        deck = plant.GetBodyByName("deck")
-        system = builder.AddSystem(
+        # Rider CoM above the deck frame.
+        com_height = build.config.model.lumped_rider_com_in_deck_m[2]
+        deck = build.layout.deck
+        system = build.builder.AddSystem(
             AeroDragForce(
                 cda_m2=values["cda_m2"],
                 height_m=com_height,
-                deck_body_index=deck.index(),
-                state_size=plant.num_multibody_states(),
-                vx_index=plant.num_positions() + plant.GetJointByName("deck_x").velocity_start(),
+                deck_body_index=build.layout.deck_body_index,
+                state_size=build.layout.state_size,
+                vx_index=deck.num_positions + deck.x,
             )
         )
-        builder.Connect(plant.get_state_output_port(), system.get_input_port())
+        build.builder.Connect(build.plant.get_state_output_port(), system.get_input_port())
         return [system.get_output_port()]
 
 

@@ -25,15 +25,16 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from scooter_drake.config import SimulationConfig  # noqa: E402
-from scooter_drake.io import atomic_write, write_frame  # noqa: E402
-from scooter_drake.tuning.cost import (  # noqa: E402
+from scooter_drake.evaluation.cost import (  # noqa: E402
     DEFAULT_CORRELATION_WINDOW_S,
     DEFAULT_SIGNALS,
     DEFAULT_WINDOW_S,
     agreement_table,
     cost,
 )
-from scooter_drake.tuning.objective import PreparedRun, with_braking_level  # noqa: E402
+from scooter_drake.evaluation.prepared import PreparedRun, with_braking_level  # noqa: E402
+from scooter_drake.io import atomic_write, write_frame  # noqa: E402
+from scooter_drake.schema import level_name  # noqa: E402
 from scooter_drake.viz import save_figure  # noqa: E402
 
 LABELS = {
@@ -42,11 +43,6 @@ LABELS = {
     "gyro_thigh_z_radps": "thigh $\\omega_z$ [rad/s]",
     "gyro_shank_z_radps": "shank $\\omega_z$ [rad/s]",
 }
-LEVEL_NAMES = {1.0: "heavy", 0.5: "medium", 0.2: "light"}
-
-
-def level_name(level: float) -> str:
-    return LEVEL_NAMES.get(level, f"S_b={level:g}")
 
 
 def simulate_levels(

@@ -51,23 +51,22 @@ from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import ExternallyAppliedSpatialForce
 from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
-from scooter_drake.config import resolve_model_path
-from scooter_drake.diagnosis.effects._plant import (
-    deck_indices,
-    spatial_force_list_value,
-    tyre_system,
-    wheel_geometries,
-)
-from scooter_drake.effects import Effect, EffectParameter, register
+from scooter_drake.effects.base import Effect, EffectParameter, register
 from scooter_drake.systems.tyre import (
+    BRAKE,
+    FX,
+    FZ,
     TYRE_FORCE_FIELDS,
     MagicFormulaLongitudinal,
-    implicit_low_speed,
+    hub_kinematics,
     slip_ratio,
     solve_wheel_spin,
+    spatial_force_list_value,
+    tyre_spatial_force,
 )
 
-_FX, _FZ, _BRAKE = (TYRE_FORCE_FIELDS.index(k) for k in ("fx_N", "fz_N", "brake_torque_Nm"))
+# Per wheel in the cache entry: the applied TYRE_FORCE_FIELDS, then these.
+_RADIUS, _BASE_FX, _BASE_BRAKE = range(len(TYRE_FORCE_FIELDS), len(TYRE_FORCE_FIELDS) + 3)
 
 
 class _LaggedSlipTyre:
@@ -120,11 +119,11 @@ class RelaxedTyres(LeafSystem):
         self._command_port = self.DeclareVectorInputPort("wheel_torque_commands", 2 * n)
         self._base_port = self.DeclareVectorInputPort("base_tyre_forces", fields * n)
         self._slip_state = self.DeclareDiscreteState(n)
-        # Per wheel: fx, fz, slip, omega_abs, brake, radius, base fx, base brake.
         self._cache = self.DeclareCacheEntry(
-            "relaxed step",
+            "relaxed step",  # per wheel: TYRE_FORCE_FIELDS, contact radius, base fx, base brake
             ValueProducer(
-                allocate=lambda: AbstractValue.Make(np.zeros((n, 8))), calc=self._calc_step
+                allocate=lambda: AbstractValue.Make(np.zeros((n, fields + 3))),
+                calc=self._calc_step,
             ),
             {self.all_sources_ticket()},
         )
@@ -138,12 +137,8 @@ class RelaxedTyres(LeafSystem):
 
     def _hub(self, state, wheel):
         """(hub forward speed [m/s], rolling radius [m], pitch rate [rad/s]) from [q; v]."""
-        deck = self._deck
-        nq = deck.num_positions
-        pitch, pitch_rate = state[deck.pitch], state[nq + deck.pitch]
-        r_z = -math.sin(pitch) * wheel.hub_in_deck_x_m + math.cos(pitch) * wheel.hub_in_deck_z_m
-        radius = min(state[deck.z] + r_z, self._tyre.UNLOADED_RADIUS)
-        return state[nq + deck.x] + pitch_rate * r_z, radius, pitch_rate
+        hub = hub_kinematics(state, self._deck, wheel, self._tyre.UNLOADED_RADIUS)
+        return hub.forward_speed_mps, hub.radius_m, hub.pitch_rate_radps
 
     def _calc_step(self, context, value):
         state = self._state_port.Eval(context).tolist()
@@ -155,7 +150,7 @@ class RelaxedTyres(LeafSystem):
         out = value.get_mutable_value()
         for i, wheel in enumerate(self._wheels):
             hub_vx, radius, pitch_rate = self._hub(state, wheel)
-            fz = base[fields * i + _FZ]
+            fz = base[fields * i + FZ]
             keep = relaxation_factor(hub_vx, self._sigma, self._h, self._low)
             step = solve_wheel_spin(
                 _LaggedSlipTyre(self._tyre, keep, float(lagged[i])),
@@ -184,8 +179,8 @@ class RelaxedTyres(LeafSystem):
                 step.omega_rel_next + pitch_rate,
                 step.brake_torque,
                 radius,
-                base[fields * i + _FX],
-                base[fields * i + _BRAKE],
+                base[fields * i + FX],
+                base[fields * i + BRAKE],
             )
 
     def _update(self, context, discrete_state):
@@ -214,16 +209,10 @@ class RelaxedTyres(LeafSystem):
         pitch = state[self._deck.pitch]
         forces = []
         for i, wheel in enumerate(self._wheels):
-            fx, radius, base_fx = result[i, 0], result[i, 5], result[i, 6]
-            torque = result[i, 4] - result[i, 7]  # brake torque correction (+ forward)
+            fx, radius, base_fx = result[i, FX], result[i, _RADIUS], result[i, _BASE_FX]
+            torque = result[i, BRAKE] - result[i, _BASE_BRAKE]  # brake correction (+ forward)
             angle = pitch + state[wheel.index_spin]
-            ca, sa = math.cos(angle), math.sin(angle)
-            on_tyre = ExternallyAppliedSpatialForce()
-            on_tyre.body_index = wheel.tyre_body_index
-            on_tyre.p_BoBq_B = np.array([sa * radius, 0.0, -ca * radius])  # contact point
-            on_tyre.F_Bq_W = SpatialForce(
-                np.array([0.0, torque, 0.0]), np.array([fx - base_fx, 0.0, 0.0])
-            )
+            on_tyre = tyre_spatial_force(wheel, angle, radius, fx - base_fx, 0.0, torque)
             on_deck = ExternallyAppliedSpatialForce()
             on_deck.body_index = self._deck_body
             on_deck.p_BoBq_B = np.zeros(3)
@@ -232,17 +221,7 @@ class RelaxedTyres(LeafSystem):
         output.set_value(forces)
 
     def _calc_tyre_forces(self, context, output: BasicVector):
-        output.SetFromVector(self._cache.Eval(context)[:, :5].ravel())
-
-
-def low_speed_mps(plant, tyre, config) -> float:
-    """The base tyre system's regularisation speed (as ``diagram._add_tyres`` computes it)."""
-    context = plant.CreateDefaultContext()
-    index = plant.GetJointByName("deck_x").velocity_start()
-    forward_mass = 1.0 / np.linalg.inv(plant.CalcMassMatrix(context))[index, index]
-    weight = plant.CalcTotalMass(context) * config.gravity_mps2
-    stiffness_sum = 2 * tyre.slip_stiffness(weight / 2)
-    return implicit_low_speed(tyre.VXLOW, stiffness_sum, forward_mass, config.numerics.time_step_s)
+        output.SetFromVector(self._cache.Eval(context)[:, : len(TYRE_FORCE_FIELDS)].ravel())
 
 
 @register
@@ -253,28 +232,30 @@ class TyreRelaxation(Effect):
     parameters = (EffectParameter("sigma_m", "m", 0.0, 0.3, 0.0, "longitudinal relaxation length"),)
     signals = ("ax_deck_mps2", "omega_front_radps", "omega_rear_radps", "pitch_deck_rad")
 
-    def spatial_forces(self, builder, plant, systems, values, config):
+    def spatial_forces(self, build, values):
         if values["sigma_m"] == 0.0:
             return []
-        tyre = MagicFormulaLongitudinal.from_tir(resolve_model_path(config.model.tyre_file))
-        system = builder.AddSystem(
+        layout = build.layout
+        system = build.builder.AddSystem(
             RelaxedTyres(
-                tyre=tyre,
-                wheels=wheel_geometries(plant),
-                deck=deck_indices(plant),
+                tyre=layout.tyre,
+                wheels=layout.wheels,
+                deck=layout.deck,
                 sigma_m=values["sigma_m"],
-                time_step=config.numerics.time_step_s,
-                low_speed_mps=low_speed_mps(plant, tyre, config),
-                deck_body=plant.GetBodyByName("deck").index(),
+                time_step=build.config.numerics.time_step_s,
+                low_speed_mps=layout.low_speed_mps,
+                deck_body=layout.deck_body_index,
             )
         )
-        builder.Connect(plant.get_state_output_port(), system.GetInputPort("plant_state"))
-        builder.Connect(
-            systems["powertrain"].get_output_port(), system.GetInputPort("wheel_torque_commands")
+        build.builder.Connect(
+            build.plant.get_state_output_port(), system.GetInputPort("plant_state")
         )
-        builder.Connect(
-            tyre_system(builder, systems).GetOutputPort("tyre_forces"),
-            system.GetInputPort("base_tyre_forces"),
+        build.builder.Connect(
+            build.systems["powertrain"].get_output_port(),
+            system.GetInputPort("wheel_torque_commands"),
         )
-        systems[self.name] = system
+        build.builder.Connect(
+            build.tyre_forces_output_port(), system.GetInputPort("base_tyre_forces")
+        )
+        build.systems[self.name] = system
         return [system.GetOutputPort("spatial_forces")]
