@@ -72,6 +72,7 @@ from scipy.integrate import cumulative_trapezoid
 
 from scooter_drake.config import SimulationConfig, dump_config, load_config, model_directory
 from scooter_drake.effects import registry
+from scooter_drake.evaluation.evaluator import Case, ModelEvaluator
 from scooter_drake.evaluation.prepared import with_braking_level
 from scooter_drake.evaluation.targets import features_from_simulation, load_targets, score_targets
 from scooter_drake.io import atomic_write
@@ -157,12 +158,41 @@ class LogBox:
 
 
 @dataclasses.dataclass
+class PeakScore:
+    """The summary-target error of simulated frames (by level name); a diverged model
+    scores 2 per target (every target's error saturated)."""
+
+    targets: object  # TargetSet
+    t_b_s: float
+
+    @property
+    def diverged(self) -> float:
+        return 2.0 * len(self.targets.targets)
+
+    def target_score(self, frames: dict):
+        features = pd.concat(
+            [
+                features_from_simulation(frame, self.t_b_s, WINDOW_S, level=level)
+                for level, frame in frames.items()
+            ],
+            ignore_index=True,
+        )
+        wanted = tuple(frames)
+        subset = tuple(t for t in self.targets.targets if t.level in wanted)
+        return score_targets(features, dataclasses.replace(self.targets, targets=subset))
+
+    def __call__(self, frames: dict) -> float:
+        return self.target_score(frames).total
+
+
+@dataclasses.dataclass
 class PeakModel:
     """Simulates the braking levels of a config and scores the peaks against targets.
 
     Every run restarts from one cruise state (0.1 s before t_b) of ``cruise_config``: the
     parameters change the posture gains and the braking, and the static term S holds the
     Table 5 posture at cruise whatever the gains (scooter_drake/systems/joint_control.py).
+    The decision variables are the unit-box coordinates ``u`` of :class:`LogBox`.
     """
 
     base: SimulationConfig
@@ -177,33 +207,27 @@ class PeakModel:
         if self.cruise is None:
             self.cruise = cruise_state(self.base, lead_s=0.1)
         self.box = LogBox(self.parameters) if self.parameters is not None else None
+        self.peaks = PeakScore(self.targets, self.base.maneuver.t_brake_s)
+
+    def _evaluator(self, levels) -> ModelEvaluator:
+        cases = [Case(level, LEVELS[level]) for level in levels]
+        evaluator = ModelEvaluator(
+            self.base, self.parameters, cases, window_s=WINDOW_S + 0.05, lead_s=0.1
+        )
+        evaluator.use_cruise(self.cruise)
+        return evaluator
+
+    def x_at(self, u):
+        return None if self.parameters is None else self.box.to_x(u)
 
     def config_at(self, u):
-        config = copy.deepcopy(self.base)
         if self.parameters is None:
-            return config
-        return self.parameters.apply(config, self.box.to_x(u))
-
-    def features(self, u, levels=None) -> pd.DataFrame:
-        config = self.config_at(u)
-        t_b = config.maneuver.t_brake_s
-        frames = []
-        for level in levels or self.levels:
-            frame = simulate_from(
-                with_braking_level(config, LEVELS[level]),
-                self.cruise,
-                end_time_s=t_b + WINDOW_S + 0.05,
-                strict=False,
-            )
-            frames.append(features_from_simulation(frame, t_b, WINDOW_S, level=level))
-        return pd.concat(frames, ignore_index=True)
+            return copy.deepcopy(self.base)
+        return self.parameters.apply(self.base, self.box.to_x(u))
 
     def score(self, u, levels=None):
-        wanted = tuple(levels or self.levels)
-        subset = tuple(t for t in self.targets.targets if t.level in wanted)
-        return score_targets(
-            self.features(u, wanted), dataclasses.replace(self.targets, targets=subset)
-        )
+        frames = self._evaluator(tuple(levels or self.levels)).simulate(self.x_at(u))
+        return self.peaks.target_score(frames)
 
     def penalty(self, u) -> float:
         if self.prior is None or self.weight == 0.0:
@@ -212,10 +236,8 @@ class PeakModel:
         return float(self.weight * np.sum(d**2))
 
     def __call__(self, u) -> float:
-        try:
-            eps = self.score(np.asarray(u, dtype=float)).total
-        except SimulationDivergedError:
-            eps = 2.0 * len(self.targets.targets)
+        u = np.asarray(u, dtype=float)
+        eps = self._evaluator(self.levels).evaluate(self.x_at(u), self.peaks)
         return eps + self.penalty(u)
 
 

@@ -47,8 +47,9 @@ from scooter_drake.effects.base import BuildContext
 from scooter_drake.layout import WHEELS, PlantLayout
 from scooter_drake.rider import add_anatomical_rider, add_rider_systems
 from scooter_drake.systems.driver import MakeDriverProfile
+from scooter_drake.systems.magic_formula import MagicFormulaLongitudinal
 from scooter_drake.systems.powertrain import MakePowertrain
-from scooter_drake.systems.tyre import MagicFormulaLongitudinal, TyreSystem
+from scooter_drake.systems.tyre import TyreSystem
 
 __all__ = ["WHEELS", "MakeScooterDiagram", "ScooterDiagram", "StateIndices"]
 _APPROXIMATIONS = {"sap": "kSap", "similar": "kSimilar", "lagged": "kLagged"}

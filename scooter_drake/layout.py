@@ -16,12 +16,8 @@ import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 
 from scooter_drake.config import SimulationConfig, resolve_model_path
-from scooter_drake.systems.tyre import (
-    DeckIndices,
-    MagicFormulaLongitudinal,
-    WheelGeometry,
-    implicit_low_speed,
-)
+from scooter_drake.systems.magic_formula import MagicFormulaLongitudinal, implicit_low_speed
+from scooter_drake.systems.tyre import DeckIndices, WheelGeometry
 
 WHEELS = ("front", "rear")  # the tyre system's wheel order, and the scooter's actuator order
 

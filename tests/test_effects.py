@@ -40,7 +40,7 @@ from scooter_drake.effects import (
 from scooter_drake.layout import rolling_mass_kg
 from scooter_drake.runs.processing import align_body_to_vehicle
 from scooter_drake.simulate import run, set_initial_state, simulate, to_dataframe
-from scooter_drake.systems.tyre import MagicFormulaLongitudinal
+from scooter_drake.systems.magic_formula import MagicFormulaLongitudinal
 
 T_B = 9.5  # braking onset of the short maneuver [s]
 END = T_B + 1.5

@@ -12,7 +12,7 @@ from scooter_drake import modes
 from scooter_drake.config import SimulationConfig, resolve_model_path
 from scooter_drake.diagram import MakeScooterDiagram, _spin_inertia
 from scooter_drake.simulate import cruise_state, set_initial_state
-from scooter_drake.systems.tyre import MagicFormulaLongitudinal
+from scooter_drake.systems.magic_formula import MagicFormulaLongitudinal
 
 
 def test_discrete_to_continuous_recovers_a_damped_oscillator():

@@ -20,16 +20,18 @@ from hypothesis import strategies as st
 from pydrake.math import RotationMatrix
 from pydrake.multibody.tree import BodyIndex
 
-from scooter_drake.systems.tyre import (
-    TYRE_FORCE_FIELDS,
-    DeckIndices,
+from scooter_drake.systems.magic_formula import (
     MagicFormulaLongitudinal,
     TyreFileError,
-    TyreSystem,
-    WheelGeometry,
     fx_and_slope,
     implicit_low_speed,
     slip_ratio,
+)
+from scooter_drake.systems.tyre import (
+    TYRE_FORCE_FIELDS,
+    DeckIndices,
+    TyreSystem,
+    WheelGeometry,
     solve_wheel_spin,
 )
 

@@ -48,7 +48,8 @@ import pandas as pd
 
 from scooter_drake.config import SimulationConfig
 from scooter_drake.effects import default_candidates, registry
-from scooter_drake.evaluation.prepared import PreparedRun, with_braking_level
+from scooter_drake.evaluation.evaluator import Case, ModelEvaluator
+from scooter_drake.evaluation.prepared import PreparedRun
 from scooter_drake.parameters import Parameter, ParameterSet
 
 BIC_THRESHOLD = 10.0
@@ -149,6 +150,20 @@ def score(frames: dict, runs, noise: NoiseFloor, t_b_sim, signals, pre_s, post_s
 
 
 @dataclasses.dataclass
+class FitScore:
+    """The fit objective of :class:`EffectModel`: RSS_w / N on ``runs`` (1 when the residual is
+    the sensor noise); a diverged model scores 1e6."""
+
+    model: "EffectModel"
+    runs: tuple
+    diverged: float = 1e6
+
+    def __call__(self, frames: dict) -> float:
+        s = self.model.score_frames(frames, self.runs)
+        return s.rss_w / s.n
+
+
+@dataclasses.dataclass
 class EffectModel:
     """Simulates the (tuned) model with one or more effects at given parameter values."""
 
@@ -163,15 +178,27 @@ class EffectModel:
     settle_s: float = 3.0
 
     def __post_init__(self):
-        self._cruise = {}  # (speed factor, lead) -> SavedState (picklable: sent to the workers)
         self._speed_factor = {}  # run_id -> measured / model cruise wheel speed
+        # after-onset effects restart just before the residual window (the restarted run's
+        # first logged sample is not a settled measurement, and the window must be simulated);
+        # the others from the base cruise settle_s before the onset, to re-settle with the effect
+        lead = self.pre_s + 0.05 if self.after_onset else max(self.settle_s, self.pre_s + 0.05)
+        self.evaluator = ModelEvaluator(
+            self._effect_base(),
+            self.parameters,
+            cases=(),
+            window_s=self.post_s + 0.05,
+            lead_s=lead,
+            cruise_from_base=True,
+            cruise_base=self.base,
+        )
 
     @property
     def after_onset(self) -> bool:
         known = registry()  # effects declare it (Effect.acts_before_onset)
         return all(not known[name].acts_before_onset for name in self.effect_names)
 
-    def config_at(self, x) -> SimulationConfig:
+    def _effect_base(self) -> SimulationConfig:
         config = copy.deepcopy(self.base)
         # Residuals are taken on the measured time base: log at every plant step so the
         # interpolation of the sharp onset transient adds no error.
@@ -179,21 +206,22 @@ class EffectModel:
         known = registry()
         for name in self.effect_names:
             config.effects.setdefault(name, known[name].defaults())
-        return self.parameters.apply(config, x) if self.parameters is not None else config
+        return config
 
-    def _run_config(self, config: SimulationConfig, run) -> SimulationConfig:
-        """``config`` with the motor cut-off scaled so the model cruises at the run's speed.
+    def config_at(self, x) -> SimulationConfig:
+        return self.evaluator.config_at(x)
+
+    def cases(self, runs) -> tuple:
+        """One case per run: its level and the cut-off factor that matches its cruise speed.
 
         The runs' cruise speeds differ (about +/-1 km/h) and the model's is set by the cut-off
         (the motor fades to zero torque at it); matching it per run keeps a speed difference,
         which is not a missing effect, out of the residual.
         """
-        factor = self._speed_factor.get(run.run_id, 1.0)
-        powertrain = dataclasses.replace(
-            config.powertrain, cutoff_speed_kmh=config.powertrain.cutoff_speed_kmh * factor
+        return tuple(
+            Case(run.run_id, run.braking_level, self._speed_factor.get(run.run_id, 1.0))
+            for run in runs
         )
-        return with_braking_level(dataclasses.replace(config, powertrain=powertrain),
-                                  run.braking_level)  # fmt: skip
 
     def match_speeds(self, runs) -> None:
         """Measure each run's cruise wheel speed and set the model's cut-off to match it."""
@@ -209,55 +237,33 @@ class EffectModel:
             measured = before["omega_front_radps"].iloc[-100:].mean()
             self._speed_factor[run.run_id] = float(measured / model_speed)
 
-    def _cruise_state(self, run):
-        from scooter_drake.simulate import cruise_state
-
-        # after-onset effects restart just before the residual window (the restarted run's
-        # first logged sample is not a settled measurement, and the window must be simulated)
-        lead = self.pre_s + 0.05 if self.after_onset else max(self.settle_s, self.pre_s + 0.05)
-        # the braking level does not act before the onset: runs that cruise alike share a state
-        key = (self._speed_factor.get(run.run_id, 1.0), lead)
-        if key not in self._cruise:
-            self._cruise[key] = cruise_state(self._run_config(self.base, run), lead_s=lead)
-        return self._cruise[key]
+    def share_cruise_states(self, other: "EffectModel") -> "EffectModel":
+        """Use ``other``'s cruise states (they depend on the run's cruise and the lead only)."""
+        self.evaluator.cruise_states = other.evaluator.cruise_states
+        return self
 
     def prepare(self, runs) -> "EffectModel":
         """Compute the cruise states of ``runs`` here (they travel pickled to the workers)."""
-        for run in runs:
-            self._cruise_state(run)
+        self.evaluator.prepare(self.cases(runs))
         return self
 
     def simulate(self, x, runs=None) -> dict:
         """Simulated frames by run id (of ``runs``, default the fitting runs) at ``x``."""
-        from scooter_drake.simulate import simulate_from
+        return self.evaluator.simulate(x, self.cases(self.runs if runs is None else runs))
 
-        config = self.config_at(x)
-        end = config.maneuver.t_brake_s + self.post_s + 0.05
-        frames = {}
-        for run in self.runs if runs is None else runs:
-            frames[run.run_id] = simulate_from(
-                self._run_config(config, run), self._cruise_state(run), end_time_s=end,
-                strict=False,
-            )  # fmt: skip
-        return frames
-
-    def score_at(self, x, runs=None) -> ResidualScore:
-        runs = self.runs if runs is None else runs
-        frames = self.simulate(x, runs)
+    def score_frames(self, frames: dict, runs) -> ResidualScore:
         return score(
             frames, runs, self.noise, self.base.maneuver.t_brake_s, self.signals,
             self.pre_s, self.post_s,
         )  # fmt: skip
 
+    def score_at(self, x, runs=None) -> ResidualScore:
+        runs = self.runs if runs is None else runs
+        return self.score_frames(self.simulate(x, runs), runs)
+
     def __call__(self, x) -> float:
         """The fit objective: RSS_w / N (1 when the residual is the sensor noise)."""
-        from scooter_drake.simulate import SimulationDivergedError
-
-        try:
-            s = self.score_at(np.asarray(x, dtype=float))
-        except SimulationDivergedError:
-            return 1e6
-        return s.rss_w / s.n
+        return self.evaluator.evaluate(x, FitScore(self, self.runs), self.cases(self.runs))
 
 
 def effect_parameters(names: Sequence[str]) -> ParameterSet:
@@ -416,12 +422,10 @@ def rank_candidates(
     base_fit = base_model.score_at(np.zeros(0))
     base_held = base_model.score_at(np.zeros(0), held_out_runs) if held_out_runs else None
     models = []
-    shared = base_model._cruise  # cruise states depend on the run and the lead only: share them
     for name in candidates:
         model = EffectModel(base, (name,), effect_parameters([name]), fit_runs, noise, signals)
         model._speed_factor = dict(base_model._speed_factor)
-        model._cruise = shared
-        models.append(model.prepare(all_runs))
+        models.append(model.share_cruise_states(base_model).prepare(all_runs))
     if progress:
         print(f"cruise states ready for {len(models)} candidates", flush=True)
     jobs = [(m, held_out_runs, max_evaluations) for m in models]

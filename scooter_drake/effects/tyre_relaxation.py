@@ -52,14 +52,13 @@ from pydrake.multibody.plant import ExternallyAppliedSpatialForce
 from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
 from scooter_drake.effects.base import Effect, EffectParameter, register
+from scooter_drake.systems.magic_formula import MagicFormulaLongitudinal, slip_ratio
 from scooter_drake.systems.tyre import (
     BRAKE,
     FX,
     FZ,
     TYRE_FORCE_FIELDS,
-    MagicFormulaLongitudinal,
     hub_kinematics,
-    slip_ratio,
     solve_wheel_spin,
     spatial_force_list_value,
     tyre_spatial_force,

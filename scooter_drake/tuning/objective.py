@@ -28,7 +28,7 @@ import pandas as pd
 
 from scooter_drake.config import SimulationConfig
 from scooter_drake.evaluation.cost import DEFAULT_SIGNALS, DEFAULT_WINDOW_S, cost
-from scooter_drake.evaluation.prepared import with_braking_level
+from scooter_drake.evaluation.evaluator import Case, ModelEvaluator
 from scooter_drake.parameters import ParameterSet
 
 # Parameter paths that leave the cruise state unchanged (see the module docstring): the joint
@@ -46,22 +46,39 @@ CRUISE_NEUTRAL_PATHS = (
 )
 
 
-class CruiseCache:
-    """Cruise states by pre-braking configuration, per process (not pickled)."""
+@dataclasses.dataclass
+class EpsScore:
+    """The paper's cost of simulated frames (by level) against the measured runs: the mean over
+    the runs of the sum over signals of Eq. 5 (each term saturated at 1)."""
 
-    def __init__(self, lead_s: float):
-        self.lead_s = lead_s
-        self._states: dict = {}
+    runs: tuple
+    signals: tuple
+    window_s: float
+    t_b_sim: float  # the model's braking onset [s]
 
-    def get(self, config: SimulationConfig, extra_systems=()):
-        from scooter_drake.simulate import cruise_key, cruise_state
+    @property
+    def diverged(self) -> float:
+        """Every term saturated: the cost of a simulation that diverged (3 per signal)."""
+        return 3.0 * len(self.signals)
 
-        key = cruise_key(config)
-        if key not in self._states:
-            self._states[key] = cruise_state(
-                config, lead_s=self.lead_s, extra_systems=extra_systems
-            )
-        return self._states[key]
+    def breakdown(self, frames: dict) -> pd.DataFrame:
+        """Per run and signal: eps_u, eps_v, eps_tau, eps (Eq. 5)."""
+        tables = []
+        for run in self.runs:
+            frame = frames[level_key(run.braking_level)]
+            table = cost(frame, run.data, self.t_b_sim, run.t_brake_s, self.signals, self.window_s)
+            table = table.table.reset_index()
+            table.insert(0, "run_id", run.run_id)
+            tables.append(table)
+        return pd.concat(tables, ignore_index=True)
+
+    def __call__(self, frames: dict) -> float:
+        return float(self.breakdown(frames).groupby("run_id")["eps"].sum().mean())
+
+
+def level_key(level: float) -> str:
+    """The case key of a braking level (every run of a level shares one simulation)."""
+    return f"S_b={level!r}"
 
 
 @dataclasses.dataclass
@@ -91,24 +108,26 @@ class BrakingObjective:
         self.signals = tuple(self.signals)
         if not self.runs:
             raise ValueError("the objective needs at least one measured run")
-        self._cruise = CruiseCache(self.lead_s)
-        self._base_cruise = None
+        levels = dict.fromkeys(run.braking_level for run in self.runs)
+        self.score = EpsScore(
+            self.runs, self.signals, self.window_s, self.base_config.maneuver.t_brake_s
+        )
+        self.evaluator = ModelEvaluator(
+            self.base_config,
+            self.parameters,
+            cases=[Case(level_key(level), level) for level in levels],
+            score=self.score,
+            window_s=self.window_s + 0.02,
+            lead_s=self.lead_s,
+            cruise_from_base=self.cruise_neutral,
+            extra_systems=tuple(self.extra_systems),
+        )
 
     def precompute(self) -> "BrakingObjective":
         """Compute the base cruise state here, so that worker processes receive it pickled
         instead of each simulating the 24.5 s of standstill and acceleration again."""
-        if self.cruise_neutral and self._base_cruise is None:
-            self._base_cruise = self._cruise.get(self.base_config, self.extra_systems)
+        self.evaluator.prepare()
         return self
-
-    def __getstate__(self):
-        state = dict(self.__dict__)
-        state.pop("_cruise", None)  # the per-process cache; _base_cruise (picklable) travels
-        return state
-
-    def __setstate__(self, state):
-        self.__dict__.update(state)
-        self._cruise = CruiseCache(self.lead_s)
 
     @property
     def cruise_neutral(self) -> bool:
@@ -117,43 +136,17 @@ class BrakingObjective:
 
     def simulate(self, x, level: float) -> pd.DataFrame:
         """The braking run of the model at ``x`` and level ``level``, up to the window's end."""
-        from scooter_drake.simulate import simulate_from
-
-        config = with_braking_level(self.parameters.apply(self.base_config, x), level)
-        if self.cruise_neutral:
-            saved = self._base_cruise or self._cruise.get(self.base_config, self.extra_systems)
-        else:
-            saved = self._cruise.get(config, self.extra_systems)
-        end = config.maneuver.t_brake_s + self.window_s + 0.02
-        return simulate_from(
-            config, saved, end_time_s=end, extra_systems=self.extra_systems, strict=False
-        )
+        case = Case(level_key(level), level)
+        return self.evaluator.simulate(x, [case])[case.key]
 
     def breakdown(self, x) -> pd.DataFrame:
         """Per run and signal: eps_u, eps_v, eps_tau, eps (Eq. 5) at ``x``."""
-        tables = []
-        simulated = {}
-        for run in self.runs:
-            if run.braking_level not in simulated:
-                simulated[run.braking_level] = self.simulate(x, run.braking_level)
-            frame = simulated[run.braking_level]
-            t_b_sim = self.base_config.maneuver.t_brake_s
-            table = cost(frame, run.data, t_b_sim, run.t_brake_s, self.signals, self.window_s)
-            table = table.table.reset_index()
-            table.insert(0, "run_id", run.run_id)
-            tables.append(table)
-        return pd.concat(tables, ignore_index=True)
+        return self.score.breakdown(self.evaluator.simulate(np.asarray(x, dtype=float)))
 
     @property
     def worst_cost(self) -> float:
         """Every term saturated: the cost of a simulation that diverged (3 per signal)."""
-        return 3.0 * len(self.signals)
+        return self.score.diverged
 
     def __call__(self, x) -> float:
-        from scooter_drake.simulate import SimulationDivergedError
-
-        try:
-            table = self.breakdown(np.asarray(x, dtype=float))
-        except SimulationDivergedError:
-            return self.worst_cost  # a model that falls over is as wrong as it can be
-        return float(table.groupby("run_id")["eps"].sum().mean())
+        return self.evaluator(x)

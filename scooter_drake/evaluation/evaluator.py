@@ -1,0 +1,167 @@
+"""One model evaluator: the model at parameter vector ``x``, simulated on braking cases that
+restart from shared cruise states, and scored by a pluggable score.
+
+Tuning (:class:`scooter_drake.tuning.objective.BrakingObjective`, the paper's cost), diagnosis
+(:class:`scooter_drake.diagnosis.attribution.EffectModel`, the noise-weighted residual) and the
+peak study (``experiments/paper_peaks.py``, the paper's summary targets) all evaluate "a model
+at x, scored on runs, with a shared cruise state"; this is that evaluator once.
+
+Cases. A :class:`Case` is one simulated braking run: a key (the measured run's id, or a level
+name when every run of a level shares one simulation), its lever command S_b, and a factor on
+the motor cut-off speed that sets the cruise speed (the diagnosis matches each run's measured
+cruise speed; 1 elsewhere).
+
+Cruise states. Each evaluation simulates only ``lead_s`` before the braking onset and the
+window after it, restarting from a saved cruise state (:func:`scooter_drake.simulate.cruise_state`)
+of the case's configuration. With ``cruise_from_base`` the cruise is that of the *base* model
+(``cruise_base``, default ``base``), shared by every x: right when the parameters do not change
+the cruise (joint gains, brake torques), and for effects that change it when ``lead_s`` is long
+enough for the cruise to re-settle with the effect on. Without it, each x gets the cruise of its
+own configuration. States are cached by :func:`scooter_drake.simulate.cruise_key` and lead, and
+travel pickled with the evaluator (:meth:`ModelEvaluator.prepare` fills the cache once, so
+worker processes need not simulate the 24.5 s of standstill and acceleration again).
+
+Score. A score is a callable ``frames -> float`` (``frames``: simulated DataFrames by case key)
+with an attribute ``diverged``: the value of a model whose simulation diverged (a rider that
+falls over is as wrong as the score can say). Calling the evaluator, ``evaluator(x)``, is the
+objective of a solver.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Protocol
+
+import numpy as np
+import pandas as pd
+
+from scooter_drake.config import SimulationConfig
+from scooter_drake.evaluation.prepared import with_braking_level
+from scooter_drake.parameters import ParameterSet
+from scooter_drake.simulate import (
+    SavedState,
+    SimulationDivergedError,
+    cruise_key,
+    cruise_state,
+    simulate_from,
+)
+
+
+class Score(Protocol):
+    """What the evaluator scores with: ``score(frames)``, lower is better."""
+
+    diverged: float  # the score of a model whose simulation diverged
+
+    def __call__(self, frames: dict[str, pd.DataFrame]) -> float: ...
+
+
+@dataclasses.dataclass(frozen=True)
+class Case:
+    """One simulated braking run."""
+
+    key: str  # run id, or level name
+    braking_level: float  # S_b [-]
+    speed_factor: float | None = None  # motor cut-off speed x this; None: unchanged
+
+
+def case_config(config: SimulationConfig, case: Case) -> SimulationConfig:
+    """``config`` at the case's braking level (and cruise speed factor)."""
+    if case.speed_factor is not None:
+        powertrain = dataclasses.replace(
+            config.powertrain,
+            cutoff_speed_kmh=config.powertrain.cutoff_speed_kmh * case.speed_factor,
+        )
+        config = dataclasses.replace(config, powertrain=powertrain)
+    return with_braking_level(config, case.braking_level)
+
+
+@dataclasses.dataclass
+class ModelEvaluator:
+    """The model ``parameters.apply(base, x)`` simulated on ``cases`` and scored by ``score``.
+
+    Parameters
+    ----------
+    base : the model the parameters are applied to.
+    parameters : the named, bounded decision variables; None evaluates ``base`` itself.
+    cases : the braking runs simulated at each evaluation.
+    score : see the module docstring (None: :meth:`simulate` only).
+    window_s : simulated after the onset t_b [s].
+    lead_s : cruise simulated before the onset in each evaluation [s].
+    cruise_from_base : share the base model's cruise states across x (module docstring).
+    cruise_base : the config the shared cruise states are of (default ``base``).
+    extra_systems : builder hooks (``MakeScooterDiagram(extra_systems=...)``).
+    """
+
+    base: SimulationConfig
+    parameters: ParameterSet | None
+    cases: tuple
+    score: Score | None = None
+    window_s: float = 0.5
+    lead_s: float = 0.1
+    cruise_from_base: bool = True
+    cruise_base: SimulationConfig | None = None
+    extra_systems: tuple = ()
+
+    def __post_init__(self):
+        self.cases = tuple(self.cases)
+        # (cruise key, lead) -> SavedState; picklable, travels along; evaluators of one data set
+        # may share it (the key says which model and lead a state is of).
+        self.cruise_states: dict = {}
+
+    def config_at(self, x) -> SimulationConfig:
+        """The model at ``x`` (a deep copy; the base is never modified)."""
+        if self.parameters is None:
+            return self.base
+        return self.parameters.apply(self.base, x)
+
+    def cruise(self, config: SimulationConfig, case: Case) -> SavedState:
+        """The cruise state ``case`` restarts from, for the model ``config``."""
+        source = (self.cruise_base or self.base) if self.cruise_from_base else config
+        source = case_config(source, case)
+        key = (cruise_key(source), self.lead_s)
+        if key not in self.cruise_states:
+            self.cruise_states[key] = cruise_state(
+                source, lead_s=self.lead_s, extra_systems=self.extra_systems
+            )
+        return self.cruise_states[key]
+
+    def use_cruise(self, saved: SavedState, cases=None) -> None:
+        """Restart ``cases`` (default all) from ``saved`` (e.g. a state computed elsewhere)."""
+        for case in self.cases if cases is None else cases:
+            source = case_config(self.cruise_base or self.base, case)
+            self.cruise_states[(cruise_key(source), self.lead_s)] = saved
+
+    def prepare(self, cases=None) -> ModelEvaluator:
+        """Compute the shared cruise states of ``cases`` (default all) here, once."""
+        if self.cruise_from_base:
+            for case in self.cases if cases is None else cases:
+                self.cruise(self.base, case)
+        return self
+
+    def simulate(self, x, cases=None) -> dict[str, pd.DataFrame]:
+        """Simulated frames by case key at ``x``, each to ``window_s`` after the onset."""
+        config = self.config_at(x)
+        end = config.maneuver.t_brake_s + self.window_s
+        frames = {}
+        for case in self.cases if cases is None else cases:
+            frames[case.key] = simulate_from(
+                case_config(config, case),
+                self.cruise(config, case),
+                end_time_s=end,
+                extra_systems=self.extra_systems,
+                strict=False,
+            )
+        return frames
+
+    def evaluate(self, x, score: Score, cases=None) -> float:
+        """``score`` of the model at ``x`` on ``cases`` (default all); ``score.diverged`` where
+        the simulation diverges."""
+        try:
+            frames = self.simulate(np.asarray(x, dtype=float), cases)
+        except SimulationDivergedError:
+            return score.diverged
+        return score(frames)
+
+    def __call__(self, x) -> float:
+        """The objective of a solver: :meth:`evaluate` with the evaluator's own score."""
+        return self.evaluate(x, self.score)
