@@ -499,7 +499,7 @@ class EffectFitter:
         return Candidate(names, candidate, score, rank, model.cruise, result.x[:n_posture])
 
 
-def main() -> None:
+def parse_args():
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--evaluations", type=int, default=100)
     parser.add_argument("--effect-evaluations", type=int, default=80)
@@ -526,17 +526,205 @@ def main() -> None:
         action="store_true",
         help="only redraw the figure from the configs of an earlier run in --out",
     )
-    args = parser.parse_args()
+    return parser.parse_args()
+
+
+def plot_only(out: pathlib.Path) -> None:
+    """Redraw the figure (and the settling check) from the configs of an earlier run."""
+    models = {}
+    for path in sorted(out.glob("*.yaml")):
+        config = load_config(path)
+        models[path.stem] = (config, cruise_state(config, lead_s=0.1))
+    if not models:
+        raise SystemExit(f"--plot-only: no *.yaml model configs in {out}")
+    settling_check(models)
+    plot_peaks(models, load_targets("measured"), out / "paper_peaks.png")
+
+
+@dataclasses.dataclass
+class Tuned:
+    """The posture parameters fitted on heavy: what the effect steps start from."""
+
+    base: SimulationConfig  # the tuning base (per-DoF entries present)
+    params: ParameterSet
+    candidate: Candidate  # no effects
+    starts: list  # unit-box starts of the fit
+    prior: np.ndarray  # unit-box defaults the regularisation pulls towards
+
+
+def tune_posture(base, measured, heavy_targets, cruise, args) -> Tuned:
+    """Step 0: the posture parameters fitted on heavy only, from START_FRACTIONS."""
+    params = ParameterSet.from_yaml(args.parameters)
+    tuning_base = copy.deepcopy(base)
+    tuning_base.model.rider_extra_stiffness_by_joint_Nm_per_rad = {}
+    for p in params:  # the per-DoF entries the parameters write must exist
+        if p.path.startswith("model.rider_extra_stiffness_by_joint_Nm_per_rad."):
+            dof = p.path.rsplit(".", 1)[1]
+            tuning_base.model.rider_extra_stiffness_by_joint_Nm_per_rad[dof] = float(p.initial)
+    fit_model = PeakModel(tuning_base, params, heavy_targets, ("heavy",), cruise)
+    u_default = fit_model.box.to_u(params.initial)
+    starts = [u_default if f is None else np.full(len(params), f) for f in START_FRACTIONS]
+    fit_model.prior, fit_model.weight = u_default, args.regularisation
+    runs = fit(fit_model, starts, args.evaluations, "tuned", args.checkpoints)
+    print(spread(fit_model, runs))
+    best = min(runs, key=lambda r: r.cost)
+    tuned = fit_model.config_at(best.x)
+    tuned_score = PeakModel(tuned, None, measured, tuple(LEVELS), cruise).score(None)
+    for number, run in enumerate(runs):  # held-out of every start: reported, chooses nothing
+        s = PeakModel(fit_model.config_at(run.x), None, measured, tuple(LEVELS), cruise)
+        print(f"  start {number}: held-out {held(s.score(None, HELD_OUT)):.3f}")
+    heavy_tuned = float(tuned_score.by_level.loc["heavy", "eps"])
+    candidate = Candidate((), tuned, tuned_score, heavy_tuned, None, best.x)
+    return Tuned(tuning_base, params, candidate, starts, u_default)
+
+
+def forward_step(fitter: "EffectFitter", best: Candidate) -> tuple[Candidate | None, list]:
+    """Every effect not yet kept, fitted with the kept ones; (best of the step, all fitted)."""
+    step_best, tried = None, []
+    for name in (e for e in EFFECTS if e not in best.effects):
+        names = (*best.effects, name)
+        if not best.effects:
+            candidate = fitter.fit(names)
+        elif name in PROFILED:
+            candidate = fitter.profile(names, best, PROFILED[name])
+        else:
+            candidate = fitter.fit(names, previous=best)
+        if candidate is None:  # diverges; printed by the fitter
+            continue
+        tried.append(candidate)
+        if step_best is None or candidate.rank < step_best.rank:
+            step_best = candidate
+    return step_best, tried
+
+
+def forward_selection(fitter: "EffectFitter", tuned: Candidate) -> tuple[Candidate, list, list]:
+    """Step 1 fits each effect alone; each further step fits every effect not yet kept together
+    with the kept ones; the lowest-ranked set is kept if it ranks below the kept one, else the
+    selection stops. Returns (kept candidate, the kept candidate of each step, every fitted)."""
+    best, steps, tried = tuned, [], []
+    while len(best.effects) < len(EFFECTS):
+        step_best, step_tried = forward_step(fitter, best)
+        tried += step_tried
+        if step_best is None:
+            print(f"step {len(steps) + 1}: every candidate diverges", flush=True)
+            break
+        print(
+            f"step {len(steps) + 1}: best {' + '.join(step_best.effects)} rank "
+            f"{step_best.rank:.3f} against kept {best.rank:.3f}",
+            flush=True,
+        )
+        if step_best.rank >= best.rank:
+            break
+        best = step_best
+        steps.append(best)
+    print(f"kept: {' + '.join(best.effects) or 'none'} (rank {best.rank:.3f}, tuned heavy "
+          f"{tuned.rank:.3f})")  # fmt: skip
+    print("every candidate (rank = heavy + price x parameters; held-out chooses nothing):")
+    for candidate in tried:
+        heavy_eps = candidate.score.by_level.loc["heavy", "eps"]
+        print(
+            f"  {' + '.join(candidate.effects):60s} heavy {heavy_eps:.3f} rank "
+            f"{candidate.rank:.3f} held-out {held(candidate.score):.3f}"
+        )
+    return best, steps, tried
+
+
+def trunk_candidate(best: Candidate, tried: list) -> Candidate | None:
+    """The trunk question: the best-ranked set with the lumbar joint where it was not kept
+    (where it is kept, it is the augmented model or one of its steps)."""
+    with_lumbar = [c for c in tried if "lumbar_compliance" in c.effects]
+    if with_lumbar and "lumbar_compliance" not in best.effects:
+        return min(with_lumbar, key=lambda c: c.rank)
+    return None
+
+
+def print_target_table(measured, paper, default_score, tuned, best, trunk) -> None:
+    """Per target: measured, paper's model, default, tuned, augmented (and the trunk set)."""
+
+    def values(frame, column):
+        return frame.set_index(["level", "signal", "statistic"])[column]
+
+    chosen = " + ".join(best.effects) or "none"
+    table = pd.DataFrame(
+        {
+            "measured": values(measured.to_frame(), "value"),
+            "paper model": values(paper.to_frame(), "value"),
+            "default": values(default_score.table, "predicted"),
+            "tuned": values(tuned.score.table, "predicted"),
+            f"augmented ({chosen})": values(best.score.table, "predicted"),
+        }
+    )
+    if trunk is not None:
+        table[" + ".join(trunk.effects) + " (not kept)"] = values(trunk.score.table, "predicted")
+    pd.set_option("display.width", 160)
+    table = table.loc[[key for level in LEVELS for key in table.index if key[0] == level]]
+    print(table.round(3).to_string())
+
+
+def print_summary(paper_score, default_score, tuned, steps, trunk) -> None:
+    """Sum of eps_u + eps_v per level, held-out and all 18, for every model of the study."""
+    summary = pd.DataFrame(
+        {
+            "paper model": paper_score.by_level["eps"],
+            "default": default_score.by_level["eps"],
+            "tuned (heavy only)": tuned.score.by_level["eps"],
+        }
+    )
+    for number, step in enumerate(steps, start=1):  # the kept set after each step
+        summary[f"step {number}: " + " + ".join(step.effects)] = step.score.by_level["eps"]
+    if trunk is not None:
+        summary[" + ".join(trunk.effects) + " (heavy only, not kept)"] = trunk.score.by_level["eps"]
+        print(f"{' + '.join(trunk.effects)}: {trunk.config.effects}")
+    summary.loc["held-out (medium + light)"] = summary.loc[list(HELD_OUT)].sum()
+    summary.loc["all 18"] = summary.loc[list(LEVELS)].sum()
+    print(summary.round(3).to_string())
+
+
+def print_postures(tuned: SimulationConfig, augmented: SimulationConfig, measured) -> None:
+    """The fitted postures, and the augmented model restarted from its own cruise state."""
+    print(f"tuned posture: {tuned.model.rider_extra_stiffness_by_joint_Nm_per_rad}, arms "
+          f"{tuned.model.rider_arm_extra_stiffness_Nm_per_rad:.4g}, damping "
+          f"{tuned.model.rider_extra_damping_s:.4g} s")  # fmt: skip
+    print(
+        f"augmented posture: {augmented.model.rider_extra_stiffness_by_joint_Nm_per_rad}, arms "
+        f"{augmented.model.rider_arm_extra_stiffness_Nm_per_rad:.4g}, damping "
+        f"{augmented.model.rider_extra_damping_s:.4g} s; effects {augmented.effects}"
+    )
+    try:
+        own = PeakModel(augmented, None, measured, tuple(LEVELS)).score(None)
+        heavy_own = own.by_level.loc["heavy", "eps"]
+        print(
+            f"check, augmented from its own cruise state: heavy {heavy_own:.3f}, held-out "
+            f"{held(own):.3f}, all 18 {own.total:.3f}"
+        )
+    except SimulationDivergedError as error:
+        print(f"check, augmented from its own cruise state: diverges, {error}")
+
+
+def save_models(out, tuned: Candidate, cruise, best, steps, trunk) -> dict:
+    """Write every model of the study as a config loadable by simulate; returns them by label
+    with the cruise state each restarts from."""
+    models = {"tuned": (tuned.config, cruise)}
+    for number, step in enumerate(steps, start=1):
+        label = " + ".join(step.effects)
+        models[f"augmented ({label})" if step is best else f"step {number} ({label})"] = (
+            step.config,
+            step.cruise,
+        )
+    if trunk is not None:
+        models[" + ".join(trunk.effects) + " (not kept)"] = (trunk.config, trunk.cruise)
+    for number, (label, (config, _)) in enumerate(models.items()):
+        name = f"{number}_" + file_name(label)
+        with atomic_write(out / f"{name}.yaml") as handle:
+            handle.write(dump_config(config))
+    return models
+
+
+def main() -> None:
+    args = parse_args()
     out = pathlib.Path(args.out)
     if args.plot_only:
-        models = {}
-        for path in sorted(out.glob("*.yaml")):
-            config = load_config(path)
-            models[path.stem] = (config, cruise_state(config, lead_s=0.1))
-        if not models:
-            raise SystemExit(f"--plot-only: no *.yaml model configs in {out}")
-        settling_check(models)
-        plot_peaks(models, load_targets("measured"), out / "paper_peaks.png")
+        plot_only(out)
         return
     start = time.perf_counter()
     measured = load_targets("measured")
@@ -555,146 +743,16 @@ def main() -> None:
     default_score = default_model.score(None)
     print(f"default model vs measured: total {default_score.total:.3f}", flush=True)
 
-    # ---- tuned: posture parameters on heavy only --------------------------------------------
-    params = ParameterSet.from_yaml(args.parameters)
-    tuning_base = copy.deepcopy(base)
-    tuning_base.model.rider_extra_stiffness_by_joint_Nm_per_rad = {}
-    for p in params:  # the per-DoF entries the parameters write must exist
-        if p.path.startswith("model.rider_extra_stiffness_by_joint_Nm_per_rad."):
-            dof = p.path.rsplit(".", 1)[1]
-            tuning_base.model.rider_extra_stiffness_by_joint_Nm_per_rad[dof] = float(p.initial)
-    fit_model = PeakModel(tuning_base, params, heavy_targets, ("heavy",), cruise)
-    box = fit_model.box
-    u_default = box.to_u(params.initial)
-    starts = [u_default if f is None else np.full(len(params), f) for f in START_FRACTIONS]
-    fit_model.prior, fit_model.weight = u_default, args.regularisation
-    runs = fit(fit_model, starts, args.evaluations, "tuned", args.checkpoints)
-    print(spread(fit_model, runs))
-    best = min(runs, key=lambda r: r.cost)
-    tuned = fit_model.config_at(best.x)
-    tuned_score = PeakModel(tuned, None, measured, tuple(LEVELS), cruise).score(None)
-    for number, run in enumerate(runs):  # held-out of every start: reported, chooses nothing
-        s = PeakModel(fit_model.config_at(run.x), None, measured, tuple(LEVELS), cruise)
-        print(f"  start {number}: held-out {held(s.score(None, HELD_OUT)):.3f}")
-
-    # ---- effects, each fitted on heavy together with the posture parameters -----------------
-    heavy_tuned = float(tuned_score.by_level.loc["heavy", "eps"])
+    tuned = tune_posture(base, measured, heavy_targets, cruise, args)
     fitter = EffectFitter(
-        tuning_base, params, heavy_targets, measured, cruise, starts, u_default, args
+        tuned.base, tuned.params, heavy_targets, measured, cruise, tuned.starts, tuned.prior, args
     )
-    # forward selection: step 1 fits each effect alone; each further step fits every effect not
-    # yet kept together with the kept ones; the lowest-ranked set is kept if it ranks below the
-    # kept one, else the selection stops
-    best = Candidate((), tuned, tuned_score, heavy_tuned, None, best.x)
-    steps, tried = [], []  # the kept candidate of each step; every fitted candidate
-    while len(best.effects) < len(EFFECTS):
-        step_best = None
-        for name in (e for e in EFFECTS if e not in best.effects):
-            names = (*best.effects, name)
-            if not best.effects:
-                candidate = fitter.fit(names)
-            elif name in PROFILED:
-                candidate = fitter.profile(names, best, PROFILED[name])
-            else:
-                candidate = fitter.fit(names, previous=best)
-            if candidate is None:  # diverges; printed by the fitter
-                continue
-            tried.append(candidate)
-            if step_best is None or candidate.rank < step_best.rank:
-                step_best = candidate
-        if step_best is None:
-            print(f"step {len(steps) + 1}: every candidate diverges", flush=True)
-            break
-        print(
-            f"step {len(steps) + 1}: best {' + '.join(step_best.effects)} rank "
-            f"{step_best.rank:.3f} against kept {best.rank:.3f}",
-            flush=True,
-        )
-        if step_best.rank >= best.rank:
-            break
-        best = step_best
-        steps.append(best)
-    kept = best.effects
-    augmented, augmented_score = best.config, best.score
-    chosen = " + ".join(kept) or None
-    print(f"kept: {chosen or 'none'} (rank {best.rank:.3f}, tuned heavy {heavy_tuned:.3f})")
-    print("every candidate (rank = heavy + price x parameters; held-out chooses nothing):")
-    for candidate in tried:
-        heavy_eps = candidate.score.by_level.loc["heavy", "eps"]
-        print(
-            f"  {' + '.join(candidate.effects):60s} heavy {heavy_eps:.3f} rank "
-            f"{candidate.rank:.3f} held-out {held(candidate.score):.3f}"
-        )
-
-    def values(frame, column):
-        return frame.set_index(["level", "signal", "statistic"])[column]
-
-    table = pd.DataFrame(
-        {
-            "measured": values(measured.to_frame(), "value"),
-            "paper model": values(paper.to_frame(), "value"),
-            "default": values(default_score.table, "predicted"),
-            "tuned": values(tuned_score.table, "predicted"),
-            f"augmented ({chosen or 'none'})": values(augmented_score.table, "predicted"),
-        }
-    )
-    # the trunk question (issue part 3): the best-ranked set with the lumbar joint, kept or not
-    # (where it is kept, it is the augmented model or one of its steps)
-    with_lumbar = [c for c in tried if "lumbar_compliance" in c.effects]
-    trunk = None
-    if with_lumbar and "lumbar_compliance" not in kept:
-        trunk = min(with_lumbar, key=lambda c: c.rank)
-    if trunk is not None:
-        table[" + ".join(trunk.effects) + " (not kept)"] = values(trunk.score.table, "predicted")
-    pd.set_option("display.width", 160)
-    table = table.loc[[key for level in LEVELS for key in table.index if key[0] == level]]
-    print(table.round(3).to_string())
-    summary = pd.DataFrame(
-        {
-            "paper model": paper_score.by_level["eps"],
-            "default": default_score.by_level["eps"],
-            "tuned (heavy only)": tuned_score.by_level["eps"],
-        }
-    )
-    for number, step in enumerate(steps, start=1):  # the kept set after each step
-        summary[f"step {number}: " + " + ".join(step.effects)] = step.score.by_level["eps"]
-    if trunk is not None:
-        summary[" + ".join(trunk.effects) + " (heavy only, not kept)"] = trunk.score.by_level["eps"]
-        print(f"{' + '.join(trunk.effects)}: {trunk.config.effects}")
-    summary.loc["held-out (medium + light)"] = summary.loc[list(HELD_OUT)].sum()
-    summary.loc["all 18"] = summary.loc[list(LEVELS)].sum()
-    print(summary.round(3).to_string())
-    print(f"tuned posture: {tuned.model.rider_extra_stiffness_by_joint_Nm_per_rad}, arms "
-          f"{tuned.model.rider_arm_extra_stiffness_Nm_per_rad:.4g}, damping "
-          f"{tuned.model.rider_extra_damping_s:.4g} s")  # fmt: skip
-    print(
-        f"augmented posture: {augmented.model.rider_extra_stiffness_by_joint_Nm_per_rad}, arms "
-        f"{augmented.model.rider_arm_extra_stiffness_Nm_per_rad:.4g}, damping "
-        f"{augmented.model.rider_extra_damping_s:.4g} s; effects {augmented.effects}"
-    )
-    # check: the augmented model restarted from its own cruise state instead of the default's
-    try:
-        own = PeakModel(augmented, None, measured, tuple(LEVELS)).score(None)
-        heavy_own = own.by_level.loc["heavy", "eps"]
-        print(
-            f"check, augmented from its own cruise state: heavy {heavy_own:.3f}, held-out "
-            f"{held(own):.3f}, all 18 {own.total:.3f}"
-        )
-    except SimulationDivergedError as error:
-        print(f"check, augmented from its own cruise state: diverges, {error}")
-    models = {"tuned": (tuned, cruise)}
-    for number, step in enumerate(steps, start=1):
-        label = " + ".join(step.effects)
-        models[f"augmented ({label})" if step is best else f"step {number} ({label})"] = (
-            step.config,
-            step.cruise,
-        )
-    if trunk is not None:
-        models[" + ".join(trunk.effects) + " (not kept)"] = (trunk.config, trunk.cruise)
-    for number, (label, (config, _)) in enumerate(models.items()):  # loadable by simulate
-        name = f"{number}_" + file_name(label)
-        with atomic_write(out / f"{name}.yaml") as handle:
-            handle.write(dump_config(config))
+    best, steps, tried = forward_selection(fitter, tuned.candidate)
+    trunk = trunk_candidate(best, tried)
+    print_target_table(measured, paper, default_score, tuned.candidate, best, trunk)
+    print_summary(paper_score, default_score, tuned.candidate, steps, trunk)
+    print_postures(tuned.candidate.config, best.config, measured)
+    models = save_models(out, tuned.candidate, cruise, best, steps, trunk)
     settling_check(models)
     plot_peaks(models, measured, out / "paper_peaks.png")
     print(f"wall {time.perf_counter() - start:.0f} s")

@@ -6,6 +6,33 @@ the residual phases); nothing else defines them. Units are in the column names' 
 ``_s`` seconds, ``_m`` metres, ``_mps`` m/s, ``_mps2`` m/s^2, ``_rad`` radians, ``_radps``
 rad/s, ``_N`` newtons, ``_Nm`` newton metres; commands (``throttle``, ``brake``) are
 dimensionless in [0, 1].
+
+The simulated DataFrame (:func:`scooter_drake.simulate.simulate`) has these columns; a measured
+run (docs/run-format.md) has the measurable subset, :data:`SIGNALS`.
+
+=====================  ======  ==========================================================
+column                 unit    meaning
+=====================  ======  ==========================================================
+time_s                 s       simulated time
+throttle, brake        1       accelerator S_a and brake lever S_b commands
+speed_mps              m/s     forward speed of the deck frame origin
+x_deck_m               m       forward position of the deck frame origin
+z_deck_m               m       height of the deck frame origin over the road
+pitch_deck_rad         rad     deck pitch about +y (nose down positive)
+omega_front_radps      rad/s   front wheel spin relative to the deck (+ rolling forward)
+omega_rear_radps       rad/s   rear wheel spin relative to the deck
+ax_deck_mps2           m/s^2   deck accelerometer along the deck x axis: specific force
+                               (coordinate acceleration minus gravity), so it reads
+                               -g sin(pitch) when the deck pitches at rest
+az_deck_mps2           m/s^2   the same along the deck z axis (+g at rest on a level road)
+fx_front_N, fx_rear_N  N       tyre longitudinal force (+ forward on the scooter)
+fz_front_N, fz_rear_N  N       tyre vertical load
+slip_front, slip_rear  1       longitudinal slip ratio, Eq. 10 (-1: locked)
+gyro_<seg>_<x|y|z>     rad/s   anatomical rider only: virtual gyroscope of segment <seg> in
+  _radps                       trunk, upper_arm, forearm, thigh, shank (right side), sensor
+                               axes of scooter_drake/systems/imu.py (trunk y, limbs z:
+                               medio-lateral)
+=====================  ======  ==========================================================
 """
 
 from __future__ import annotations
@@ -28,13 +55,12 @@ VEHICLE_SIGNALS = WHEEL_SIGNALS + DECK_SIGNALS + COMMAND_SIGNALS + SPEED_SIGNALS
 SIGNALS = WHEEL_SIGNALS + DECK_SIGNALS + GYRO_SIGNALS + COMMAND_SIGNALS + SPEED_SIGNALS
 """Every known signal column, in canonical order (``time_s`` excluded)."""
 
-# Columns the simulation adds beyond the measured signals (see scooter_drake.simulate).
-SIMULATION_SIGNALS = (
-    "x_deck_m",
-    "z_deck_m",
-    "pitch_deck_rad",
-    "pitch_rate_deck_radps",
-    "az_deck_mps2",
+# Columns the simulation adds beyond the measured signals (see the table above).
+DECK_STATE_SIGNALS = ("x_deck_m", "z_deck_m", "pitch_deck_rad", "az_deck_mps2")
+TYRE_SIGNALS = tuple(
+    f"{quantity}_{wheel}{unit}"
+    for wheel in ("front", "rear")
+    for quantity, unit in (("fx", "_N"), ("fz", "_N"), ("slip", ""))
 )
 
 # -- braking levels -------------------------------------------------------------------------

@@ -1,30 +1,7 @@
 """Run a maneuver: a :class:`SimulationConfig` in, a pandas DataFrame with SI columns out.
 
-Columns (one row per sensor sample, ``numerics.log_period_s`` apart):
-
-=====================  ======  ==========================================================
-column                 unit    meaning
-=====================  ======  ==========================================================
-time_s                 s       simulated time
-throttle, brake        1       accelerator S_a and brake lever S_b commands
-speed_mps              m/s     forward speed of the deck frame origin
-x_deck_m               m       forward position of the deck frame origin
-z_deck_m               m       height of the deck frame origin over the road
-pitch_deck_rad         rad     deck pitch about +y (nose down positive)
-omega_front_radps      rad/s   front wheel spin relative to the deck (+ rolling forward)
-omega_rear_radps       rad/s   rear wheel spin relative to the deck
-ax_deck_mps2           m/s^2   deck accelerometer along the deck x axis: specific force
-                               (coordinate acceleration minus gravity), so it reads
-                               -g sin(pitch) when the deck pitches at rest
-az_deck_mps2           m/s^2   the same along the deck z axis (+g at rest on a level road)
-fx_front_N, fx_rear_N  N       tyre longitudinal force (+ forward on the scooter)
-fz_front_N, fz_rear_N  N       tyre vertical load
-slip_front, slip_rear  1       longitudinal slip ratio, Eq. 10 (-1: locked)
-gyro_<seg>_<x|y|z>     rad/s   anatomical rider only: virtual gyroscope of segment <seg> in
-  _radps                       trunk, upper_arm, forearm, thigh, shank (right side), sensor
-                               axes of scooter_drake/systems/imu.py (trunk y, limbs z:
-                               medio-lateral)
-=====================  ======  ==========================================================
+Columns: one row per sensor sample, ``numerics.log_period_s`` apart; their names, units and
+meanings are :mod:`scooter_drake.schema`'s table.
 """
 
 from __future__ import annotations

@@ -76,126 +76,52 @@ def _sided(side: str) -> float:
     return SIDES[side]
 
 
+# Table 4 rows of the limbs, per side: (part, link, kind, dims, centre with |y|, row). The shape
+# is named <side>_<part>_<kind> on the link <side>_<link>, from the row "Left/right <row>"; the
+# centre's y is multiplied by the side's sign.
+_LIMB_ROWS = (
+    ("foot", "foot", "box", (0.28, 0.23, 0.07), (-0.20, 0.1, 0.02), "Foot"),
+    # joint bodies: attached to the proximal segment (malleoli, femoral condyles,
+    # humeral condyles, radius/ulna styloids belong to the proximal bones)
+    ("ankle", "shank", "sphere", (0.01,), (-0.23, 0.1, 0.07), "ankle"),
+    ("shank", "shank", "ellipsoid", (0.059, 0.059, 0.195), (-0.23, 0.1, 0.265), "lower leg"),
+    ("knee", "thigh", "sphere", (0.06,), (-0.23, 0.1, 0.46), "knee"),
+    ("thigh", "thigh", "ellipsoid", (0.088, 0.088, 0.23), (-0.23, 0.1, 0.69), "upper leg"),
+    ("upper_arm", "upper_arm", "ellipsoid", (0.041, 0.041, 0.150), (-0.23, 0.215, 1.29), "arm"),
+    ("elbow", "upper_arm", "sphere", (0.04,), (-0.23, 0.215, 1.14), "elbow"),
+    ("forearm", "forearm", "ellipsoid", (0.045, 0.045, 0.130), (-0.23, 0.215, 1.01), "forearm"),
+    ("wrist", "forearm", "sphere", (0.02,), (-0.23, 0.215, 0.88), "wrist"),
+    # Table 4 hand 0.1 0.09 0.018: length 0.1 along z (wrist 0.88 -> 0.78, grip 0.77),
+    # breadth 0.09 along x, thickness 0.018 along y (palm facing medially)
+    ("hand", "hand", "box", (0.09, 0.018, 0.1), (-0.23, 0.215, 0.83), "hand"),
+)
+# Table 4 rows of head and trunk: (part, link, kind, dims, centre, row); named <part>_<kind>.
+_AXIAL_ROWS = (
+    ("head", "head", "ellipsoid", (0.093, 0.093, 0.125), (-0.23, 0.0, 1.655), "Head"),
+    ("neck", "head", "cylinder", (0.03, 0.05), (-0.23, 0.0, 1.53), "Neck"),
+    ("core", "trunk", "ellipsoid", (0.158, 0.158, 0.33), (-0.23, 0.0, 1.2), "Core"),
+    ("chest", "trunk", "ellipsoid", (0.065, 0.170, 0.36), (-0.23, 0.0, 1.41), "Chest"),
+    ("pelvis", "trunk", "ellipsoid", (0.1, 0.15, 0.33), (-0.23, 0.0, 0.87), "Pelvis"),
+)
+
+
+def _limb_shape(row: tuple, side: str, sy: float) -> Shape:
+    """Shape of one ``_LIMB_ROWS`` row on one side (``sy``: sign of y of that side)."""
+    part, link, kind, dims, (x, y, z), table_row = row
+    name, row_name = f"{side}_{part}_{kind}", f"Left/right {table_row}"
+    return Shape(name, f"{side}_{link}", kind, dims, (x, y * sy, z), row_name)
+
+
+def _axial_shape(row: tuple) -> Shape:
+    """Shape of one ``_AXIAL_ROWS`` row (head, neck and trunk bodies)."""
+    part, link, kind, dims, centre, table_row = row
+    return Shape(f"{part}_{kind}", link, kind, dims, centre, table_row)
+
+
 def _build_shapes() -> list[Shape]:
-    s: list[Shape] = []
-    for side, sy in SIDES.items():
-        s += [
-            Shape(
-                f"{side}_foot_box",
-                f"{side}_foot",
-                "box",
-                (0.28, 0.23, 0.07),
-                (-0.20, 0.1 * sy, 0.02),
-                "Left/right Foot",
-            ),
-            # joint bodies: attached to the proximal segment (malleoli, femoral condyles,
-            # humeral condyles, radius/ulna styloids belong to the proximal bones)
-            Shape(
-                f"{side}_ankle_sphere",
-                f"{side}_shank",
-                "sphere",
-                (0.01,),
-                (-0.23, 0.1 * sy, 0.07),
-                "Left/right ankle",
-            ),
-            Shape(
-                f"{side}_shank_ellipsoid",
-                f"{side}_shank",
-                "ellipsoid",
-                (0.059, 0.059, 0.195),
-                (-0.23, 0.1 * sy, 0.265),
-                "Left/right lower leg",
-            ),
-            Shape(
-                f"{side}_knee_sphere",
-                f"{side}_thigh",
-                "sphere",
-                (0.06,),
-                (-0.23, 0.1 * sy, 0.46),
-                "Left/right knee",
-            ),
-            Shape(
-                f"{side}_thigh_ellipsoid",
-                f"{side}_thigh",
-                "ellipsoid",
-                (0.088, 0.088, 0.23),
-                (-0.23, 0.1 * sy, 0.69),
-                "Left/right upper leg",
-            ),
-            Shape(
-                f"{side}_upper_arm_ellipsoid",
-                f"{side}_upper_arm",
-                "ellipsoid",
-                (0.041, 0.041, 0.150),
-                (-0.23, 0.215 * sy, 1.29),
-                "Left/right arm",
-            ),
-            Shape(
-                f"{side}_elbow_sphere",
-                f"{side}_upper_arm",
-                "sphere",
-                (0.04,),
-                (-0.23, 0.215 * sy, 1.14),
-                "Left/right elbow",
-            ),
-            Shape(
-                f"{side}_forearm_ellipsoid",
-                f"{side}_forearm",
-                "ellipsoid",
-                (0.045, 0.045, 0.130),
-                (-0.23, 0.215 * sy, 1.01),
-                "Left/right forearm",
-            ),
-            Shape(
-                f"{side}_wrist_sphere",
-                f"{side}_forearm",
-                "sphere",
-                (0.02,),
-                (-0.23, 0.215 * sy, 0.88),
-                "Left/right wrist",
-            ),
-            # Table 4 hand 0.1 0.09 0.018: length 0.1 along z (wrist 0.88 -> 0.78, grip 0.77),
-            # breadth 0.09 along x, thickness 0.018 along y (palm facing medially)
-            Shape(
-                f"{side}_hand_box",
-                f"{side}_hand",
-                "box",
-                (0.09, 0.018, 0.1),
-                (-0.23, 0.215 * sy, 0.83),
-                "Left/right hand",
-            ),
-        ]
-    s += [
-        Shape(
-            "head_ellipsoid",
-            "head",
-            "ellipsoid",
-            (0.093, 0.093, 0.125),
-            (-0.23, 0.0, 1.655),
-            "Head",
-        ),
-        Shape("neck_cylinder", "head", "cylinder", (0.03, 0.05), (-0.23, 0.0, 1.53), "Neck"),
-        Shape(
-            "core_ellipsoid", "trunk", "ellipsoid", (0.158, 0.158, 0.33), (-0.23, 0.0, 1.2), "Core"
-        ),
-        Shape(
-            "chest_ellipsoid",
-            "trunk",
-            "ellipsoid",
-            (0.065, 0.170, 0.36),
-            (-0.23, 0.0, 1.41),
-            "Chest",
-        ),
-        Shape(
-            "pelvis_ellipsoid",
-            "trunk",
-            "ellipsoid",
-            (0.1, 0.15, 0.33),
-            (-0.23, 0.0, 0.87),
-            "Pelvis",
-        ),
-    ]
-    return s
+    """Table 4 bodies: the limb rows of each side (right, then left), then head and trunk."""
+    limbs = [_limb_shape(row, side, sy) for side, sy in SIDES.items() for row in _LIMB_ROWS]
+    return limbs + [_axial_shape(row) for row in _AXIAL_ROWS]
 
 
 SHAPES: list[Shape] = _build_shapes()
@@ -270,130 +196,138 @@ class JointSpec:
     dofs: tuple[Dof, ...]
 
 
-def _joint_specs() -> list[JointSpec]:
-    out: list[JointSpec] = []
+def _centre(name: str, side: str | None = None) -> tuple[float, float, float]:
+    """Table 4 joint centre as a tuple of floats (the form a JointSpec stores)."""
+    return tuple(float(v) for v in joint_centre(name, side))
 
-    def c(name, side=None):
-        return tuple(float(v) for v in joint_centre(name, side))
 
-    out.append(
+def _neck_joint() -> JointSpec:
+    """The neck: gimbal between the trunk and the head."""
+    return JointSpec(
+        "neck",
+        "gimbal",
+        "trunk",
+        "head",
+        _centre("neck"),
+        (
+            Dof("neck_flexion", (0, 1, 0), "q_x", "head nods forward"),
+            Dof("neck_lateral_flexion", (-1, 0, 0), "q_y", "head tilts to the left"),
+            Dof("neck_rotation", (0, 0, 1), "q_z", "face turns to the left"),
+        ),
+    )
+
+
+def _leg_joints(side: str, m: float) -> list[JointSpec]:
+    """Hip and ankle (gimbals) and knee (revolute) of one side; ``m`` = +1 right, -1 left."""
+    return [
         JointSpec(
-            "neck",
+            f"{side}_hip",
             "gimbal",
             "trunk",
-            "head",
-            c("neck"),
+            f"{side}_thigh",
+            _centre("hip", side),
             (
-                Dof("neck_flexion", (0, 1, 0), "q_x", "head nods forward"),
-                Dof("neck_lateral_flexion", (-1, 0, 0), "q_y", "head tilts to the left"),
-                Dof("neck_rotation", (0, 0, 1), "q_z", "face turns to the left"),
+                Dof(f"{side}_hip_flexion", (0, -1, 0), "q_x", "flexion (thigh forward)"),
+                Dof(f"{side}_hip_abduction", (-m, 0, 0), "q_y", "abduction (thigh outward)"),
+                Dof(f"{side}_hip_rotation", (0, 0, -m), "q_z", "external rotation"),
             ),
-        )
-    )
+        ),
+        JointSpec(
+            f"{side}_knee",
+            "revolute",
+            f"{side}_thigh",
+            f"{side}_shank",
+            _centre("knee", side),
+            (
+                Dof(
+                    f"{side}_knee_flexion",
+                    (0, -1, 0),
+                    "q_x",
+                    "extension (shank forward); Table 5 -1 deg = 1 deg of flexion",
+                ),
+            ),
+        ),
+        JointSpec(
+            f"{side}_ankle",
+            "gimbal",
+            f"{side}_shank",
+            f"{side}_foot",
+            _centre("ankle", side),
+            (
+                Dof(f"{side}_ankle_flexion", (0, -1, 0), "q_x", "dorsiflexion (toes up)"),
+                Dof(f"{side}_ankle_abduction", (-m, 0, 0), "q_y", "eversion (sole turns outward)"),
+                Dof(f"{side}_ankle_rotation", (0, 0, -m), "q_z", "external rotation (toes out)"),
+            ),
+        ),
+    ]
+
+
+def _arm_joints(side: str, m: float) -> list[JointSpec]:
+    """Shoulder (gimbal), elbow and wrist (universals) of one side; ``m`` = +1 right, -1 left."""
+    return [
+        JointSpec(
+            f"{side}_shoulder",
+            "gimbal",
+            "trunk",
+            f"{side}_upper_arm",
+            _centre("shoulder", side),
+            (
+                Dof(f"{side}_shoulder_flexion", (0, -1, 0), "q_x", "flexion (arm forward)"),
+                Dof(f"{side}_shoulder_abduction", (-m, 0, 0), "q_y", "abduction (arm outward)"),
+                Dof(
+                    f"{side}_shoulder_rotation",
+                    (0, 0, -m),
+                    "q_z",
+                    "external rotation; Table 5 -29.6 deg = 29.6 deg of internal rotation",
+                ),
+            ),
+        ),
+        JointSpec(
+            f"{side}_elbow",
+            "universal",
+            f"{side}_upper_arm",
+            f"{side}_forearm",
+            _centre("elbow", side),
+            (
+                Dof(f"{side}_elbow_flexion", (0, -1, 0), "q_x", "flexion (forearm forward)"),
+                Dof(
+                    f"{side}_elbow_rotation",
+                    (0, 0, m),
+                    "q_y",
+                    "pronation about the forearm axis (thumb inward, palm backward)",
+                ),
+            ),
+        ),
+        JointSpec(
+            f"{side}_wrist",
+            "universal",
+            f"{side}_forearm",
+            f"{side}_hand",
+            _centre("wrist", side),
+            (
+                Dof(
+                    f"{side}_wrist_deviation",
+                    (0, -1, 0),
+                    "q_x",
+                    "radial deviation (hand swings forward in the neutral pose, palm medial)",
+                ),
+                Dof(
+                    f"{side}_wrist_flexion",
+                    (-m, 0, 0),
+                    "q_y",
+                    "extension (hand swings outward in the neutral pose, palm medial)",
+                ),
+            ),
+        ),
+    ]
+
+
+def _joint_specs() -> list[JointSpec]:
+    """The 13 joints of section 2.2: neck, then hip, knee, ankle, shoulder, elbow, wrist a side."""
+    out = [_neck_joint()]
     for side, sy in SIDES.items():
         m = -sy  # +1 on the right: mirror the x and z axes so a value means the same motion
-        out += [
-            JointSpec(
-                f"{side}_hip",
-                "gimbal",
-                "trunk",
-                f"{side}_thigh",
-                c("hip", side),
-                (
-                    Dof(f"{side}_hip_flexion", (0, -1, 0), "q_x", "flexion (thigh forward)"),
-                    Dof(f"{side}_hip_abduction", (-m, 0, 0), "q_y", "abduction (thigh outward)"),
-                    Dof(f"{side}_hip_rotation", (0, 0, -m), "q_z", "external rotation"),
-                ),
-            ),
-            JointSpec(
-                f"{side}_knee",
-                "revolute",
-                f"{side}_thigh",
-                f"{side}_shank",
-                c("knee", side),
-                (
-                    Dof(
-                        f"{side}_knee_flexion",
-                        (0, -1, 0),
-                        "q_x",
-                        "extension (shank forward); Table 5 -1 deg = 1 deg of flexion",
-                    ),
-                ),
-            ),
-            JointSpec(
-                f"{side}_ankle",
-                "gimbal",
-                f"{side}_shank",
-                f"{side}_foot",
-                c("ankle", side),
-                (
-                    Dof(f"{side}_ankle_flexion", (0, -1, 0), "q_x", "dorsiflexion (toes up)"),
-                    Dof(
-                        f"{side}_ankle_abduction",
-                        (-m, 0, 0),
-                        "q_y",
-                        "eversion (sole turns outward)",
-                    ),
-                    Dof(
-                        f"{side}_ankle_rotation", (0, 0, -m), "q_z", "external rotation (toes out)"
-                    ),
-                ),
-            ),
-            JointSpec(
-                f"{side}_shoulder",
-                "gimbal",
-                "trunk",
-                f"{side}_upper_arm",
-                c("shoulder", side),
-                (
-                    Dof(f"{side}_shoulder_flexion", (0, -1, 0), "q_x", "flexion (arm forward)"),
-                    Dof(f"{side}_shoulder_abduction", (-m, 0, 0), "q_y", "abduction (arm outward)"),
-                    Dof(
-                        f"{side}_shoulder_rotation",
-                        (0, 0, -m),
-                        "q_z",
-                        "external rotation; Table 5 -29.6 deg = 29.6 deg of internal rotation",
-                    ),
-                ),
-            ),
-            JointSpec(
-                f"{side}_elbow",
-                "universal",
-                f"{side}_upper_arm",
-                f"{side}_forearm",
-                c("elbow", side),
-                (
-                    Dof(f"{side}_elbow_flexion", (0, -1, 0), "q_x", "flexion (forearm forward)"),
-                    Dof(
-                        f"{side}_elbow_rotation",
-                        (0, 0, m),
-                        "q_y",
-                        "pronation about the forearm axis (thumb inward, palm backward)",
-                    ),
-                ),
-            ),
-            JointSpec(
-                f"{side}_wrist",
-                "universal",
-                f"{side}_forearm",
-                f"{side}_hand",
-                c("wrist", side),
-                (
-                    Dof(
-                        f"{side}_wrist_deviation",
-                        (0, -1, 0),
-                        "q_x",
-                        "radial deviation (hand swings forward in the neutral pose, palm medial)",
-                    ),
-                    Dof(
-                        f"{side}_wrist_flexion",
-                        (-m, 0, 0),
-                        "q_y",
-                        "extension (hand swings outward in the neutral pose, palm medial)",
-                    ),
-                ),
-            ),
-        ]
+        out += _leg_joints(side, m) + _arm_joints(side, m)
     return out
 
 
