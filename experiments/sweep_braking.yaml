@@ -7,7 +7,7 @@
 # finished runs sweep_braking.parquet.runs.jsonl (a rerun finishes only the missing runs) and the
 # figures sweep_braking_<metric>_vs_braking_level.png and sweep_braking_<metric>_heatmap.png.
 # Each rider mass is one cruise (standstill and acceleration simulated once); its ten braking
-# levels restart from it. The spec format is documented in scooter_drake/sweep.py.
+# levels restart from it. The spec format is documented in scooter_drake/sweep/spec.py.
 
 base:                              # simulation config fields (inline; or a path to a config YAML)
   model: {rider: lumped}

@@ -157,7 +157,7 @@ def test_brake_split_keeps_the_total_torque():
     assert config.powertrain.front_brake_torque_Nm == pytest.approx(0.6 * total)
     assert config.powertrain.rear_brake_torque_Nm == pytest.approx(0.4 * total)
     rear_only = sweep.build_config(spec.base, spec.parameters, {"brake_split": 0.0})
-    assert sweep._brakes_used(rear_only) == "rear"  # pass/fail against the one-brake threshold
+    assert sweep.run._brakes_used(rear_only) == "rear"  # pass/fail against the one-brake threshold
     with pytest.raises(ValueError, match="outside"):
         sweep.build_config(spec.base, spec.parameters, {"brake_split": 1.2})
 
@@ -186,7 +186,7 @@ def test_road_friction_and_initial_speed_paths():
 
 
 def test_scaled_rider_model_is_cached_by_content(tmp_path, monkeypatch):
-    monkeypatch.setattr(sweep, "_rider_cache", lambda: tmp_path / "riders")
+    monkeypatch.setattr(sweep.plan, "_rider_cache", lambda: tmp_path / "riders")
     source = resolve_model_path("package://scooter_drake/rider_lumped.sdf")
     first = sweep.scaled_rider_sdf(source, 95.0)
     again = sweep.scaled_rider_sdf(source, 95.0)
