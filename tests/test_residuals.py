@@ -12,19 +12,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from scooter_drake.diagnosis.residuals import (
-    PHASES,
-    PhaseThresholds,
-    aligned_simulation,
-    correlation_features,
-    effective_sample_size,
-    ljung_box,
-    phase_labels,
-    residual_report,
-    residual_series,
-    residual_structure,
-    sensor_noise,
-)
+from scooter_drake.diagnosis.features import correlation_features
+from scooter_drake.diagnosis.phases import PHASES, PhaseThresholds, phase_labels
+from scooter_drake.diagnosis.residual_structure import residual_structure
+from scooter_drake.diagnosis.residuals import aligned_simulation, residual_report, residual_series
+from scooter_drake.diagnosis.sensor_level import sensor_noise
+from scooter_drake.diagnosis.significance import effective_sample_size, ljung_box
 from scooter_drake.runs.sensors import ahrs_accelerometer
 
 FS = 200.0

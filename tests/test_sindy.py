@@ -11,15 +11,14 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from scooter_drake.diagnosis.sindy import (
-    SparseResidualModel,
-    describe,
+from scooter_drake.diagnosis.features import feature_library
+from scooter_drake.diagnosis.residual_regression import (
     describe_residuals,
-    feature_library,
     longitudinal_force_residual,
-    stlsq,
     wheel_force_residual,
 )
+from scooter_drake.diagnosis.sindy import SparseResidualModel, describe
+from scooter_drake.diagnosis.sparse_lstsq import stlsq
 
 FS = 200.0
 T_B = 25.0
@@ -287,10 +286,10 @@ def braking_runs(force, seed=5, noise_mps2=0.05):
 
 
 def law_of(force, **kwargs):
-    from scooter_drake.diagnosis.sindy import braking_residual_law
+    from scooter_drake.diagnosis.laws import best_subset_residual_law
 
     runs, frames = braking_runs(force, **kwargs)
-    return braking_residual_law(runs, frames, 1.0, scale=MASS_KG, target="F_res", unit="N")
+    return best_subset_residual_law(runs, frames, 1.0, scale=MASS_KG, target="F_res", unit="N")
 
 
 def test_pooled_law_finds_a_quadratic_drag_force():

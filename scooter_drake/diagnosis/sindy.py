@@ -2,11 +2,16 @@
 
 The model's residual ``y`` (e.g. a longitudinal residual force, or a gyro residual) is written
 as a sparse linear combination of candidate terms ``Theta(x) xi`` built from the simulated
-states and inputs (:func:`feature_library`), and the sparse ``xi`` is found by sequentially
-thresholded least squares (STLSQ) as in Brunton, Proctor, Kutz, *Discovering governing
-equations from data by sparse identification of nonlinear dynamical systems*, PNAS 113 (2016)
-3932-3937, doi:10.1073/pnas.1517384113: least squares, zero every coefficient below the
-threshold, refit on the rest, repeat until the support stops changing.
+states and inputs (:func:`~scooter_drake.diagnosis.features.feature_library`), and the sparse
+``xi`` is found by sequentially thresholded least squares (STLSQ,
+:mod:`scooter_drake.diagnosis.sparse_lstsq`) as in Brunton, Proctor, Kutz, *Discovering
+governing equations from data by sparse identification of nonlinear dynamical systems*, PNAS 113
+(2016) 3932-3937, doi:10.1073/pnas.1517384113: least squares, zero every coefficient below the
+threshold, refit on the rest, repeat until the support stops changing. This module holds
+:class:`SparseResidualModel` and :func:`describe` (one sentence per fitted model); the per-run
+targets and :func:`~scooter_drake.diagnosis.residual_regression.describe_residuals` are in
+:mod:`scooter_drake.diagnosis.residual_regression`. The pooled braking-phase law
+(:mod:`scooter_drake.diagnosis.laws`) is a best-subset search, not STLSQ.
 
 Pure numpy / scipy / pandas (pysindy is not a dependency). Design:
 
@@ -58,307 +63,18 @@ Pure numpy / scipy / pandas (pysindy is not a dependency). Design:
 
 from __future__ import annotations
 
-import dataclasses
 import math
-from collections.abc import Sequence
 
 import numpy as np
 import pandas as pd
 
-from .residuals import _delayed, _finite_array, _require_columns, _smoothed_derivative, _time_base
+from ._signals import finite_array, require_columns
+from .features import coef_unit
+from .sparse_lstsq import ar1_effective_n, independent_columns, stlsq_gram
 
-__all__ = [
-    "BODY_LAW_TERMS",
-    "DEFAULT_LIBRARY_DELAYS_S",
-    "FORCE_LAW_TERMS",
-    "ResidualLaw",
-    "braking_residual_law",
-    "SparseResidualModel",
-    "describe",
-    "describe_residuals",
-    "feature_library",
-    "longitudinal_force_residual",
-    "stlsq",
-    "wheel_force_residual",
-]
+__all__ = ["SparseResidualModel", "describe"]
 
-TIME = "time_s"
-# A column whose part orthogonal to the earlier columns is below this fraction of its norm is
-# a linear combination of them (an alias) and is dropped.
-_ALIAS_TOL = 1e-6
-#: Brake delays of :func:`feature_library` [s].
-DEFAULT_LIBRARY_DELAYS_S: tuple[float, ...] = (0.05,)
-
-
-# --------------------------------------------------------------------------------------------
-# targets
-# --------------------------------------------------------------------------------------------
-def longitudinal_force_residual(
-    residual: pd.DataFrame | pd.Series, total_mass_kg: float, column: str = "ax_deck_mps2"
-) -> pd.Series:
-    """Longitudinal residual force ``m (a_x,meas - a_x,sim)`` [N].
-
-    Parameters
-    ----------
-    residual : pandas.DataFrame or pandas.Series
-        Deck acceleration residual [m/s^2] (a Series, or a frame with ``column``, e.g.
-        :func:`~scooter_drake.diagnosis.residuals.residual_series`).
-    total_mass_kg : float
-        Scooter + rider mass [kg].
-    column : str
-        Column of the acceleration residual in a DataFrame.
-
-    Returns
-    -------
-    pandas.Series
-        ``F_res_N`` [N], same index.
-
-    Raises
-    ------
-    ValueError
-        Missing column, NaN, non-positive mass.
-    """
-    m = float(total_mass_kg)
-    if not (math.isfinite(m) and m > 0):
-        raise ValueError(f"total_mass_kg must be > 0, got {total_mass_kg!r}")
-    if isinstance(residual, pd.DataFrame):
-        _require_columns(residual, [column], "residual")
-        residual = residual[column]
-    a = _finite_array(residual, "acceleration residual")
-    return pd.Series(m * a, index=residual.index, name="F_res_N")
-
-
-def wheel_force_residual(
-    residual: pd.DataFrame,
-    total_mass_kg: float,
-    wheel_radius_m: float,
-    column: str = "omega_front_radps",
-    smoothing_s: float = 0.1,
-) -> pd.Series:
-    """Longitudinal residual force from a wheel-speed residual: ``m r d(omega_res)/dt`` [N].
-
-    Valid while the wheel rolls (no lock: use the front wheel, or mask the lock phase). The
-    derivative is a quadratic Savitzky-Golay one over ``smoothing_s``.
-
-    Parameters
-    ----------
-    residual : pandas.DataFrame
-        ``time_s`` [s] and the wheel-speed residual ``column`` [rad/s].
-    total_mass_kg : float
-        Scooter + rider mass [kg].
-    wheel_radius_m : float
-        Rolling radius [m].
-    column : str
-        Wheel-speed residual column.
-    smoothing_s : float
-        Derivative window [s].
-
-    Returns
-    -------
-    pandas.Series
-        ``F_res_N`` [N].
-
-    Raises
-    ------
-    ValueError
-        Missing columns, NaN, non-positive mass or radius.
-    """
-    for name, val in (("total_mass_kg", total_mass_kg), ("wheel_radius_m", wheel_radius_m)):
-        if not (math.isfinite(float(val)) and float(val) > 0):
-            raise ValueError(f"{name} must be > 0, got {val!r}")
-    _require_columns(residual, [TIME, column], "residual")
-    t = _time_base(residual[TIME], "time_s")
-    w = _finite_array(residual[column], column)
-    dw = _smoothed_derivative(t, w, smoothing_s)
-    return pd.Series(
-        float(total_mass_kg) * float(wheel_radius_m) * dw, index=residual.index, name="F_res_N"
-    )
-
-
-# --------------------------------------------------------------------------------------------
-# library
-# --------------------------------------------------------------------------------------------
-def _library_terms(sim: pd.DataFrame, delays: Sequence[float]) -> dict[str, tuple]:
-    """name -> (source columns, unit, builder(t) -> array)."""
-    c = {name: sim[name] for name in sim.columns}
-
-    def arr(name):
-        return _finite_array(c[name], name)
-
-    terms: dict[str, tuple] = {"1": ((), "1", lambda t: np.ones(len(t)))}
-    terms["v"] = (("speed_mps",), "m/s", lambda t: arr("speed_mps"))
-    terms["v^2"] = (("speed_mps",), "(m/s)^2", lambda t: arr("speed_mps") ** 2)
-    terms["v|v|"] = (("speed_mps",), "(m/s)^2", lambda t: arr("speed_mps") * abs(arr("speed_mps")))
-    for w in ("front", "rear"):
-        terms[f"slip_{w}"] = ((f"slip_{w}",), "1", lambda t, w=w: arr(f"slip_{w}"))
-    for w in ("front", "rear"):
-        terms[f"Fz_{w}"] = ((f"fz_{w}_N",), "N", lambda t, w=w: arr(f"fz_{w}_N"))
-    for w in ("front", "rear"):
-        terms[f"Fx_{w}"] = ((f"fx_{w}_N",), "N", lambda t, w=w: arr(f"fx_{w}_N"))
-    terms["brake"] = (("brake",), "1", lambda t: arr("brake"))
-    for d in delays:
-        terms[f"brake(t-{d * 1000:g}ms)"] = (
-            ("brake",),
-            "1",
-            lambda t, d=d: _delayed(t, arr("brake"), d),
-        )
-    terms["dbrake/dt"] = (("brake",), "1/s", lambda t: np.gradient(arr("brake"), t))
-    terms["pitch"] = (("pitch_deck_rad",), "rad", lambda t: arr("pitch_deck_rad"))
-    terms["pitch_rate"] = (
-        ("pitch_deck_rad",),
-        "rad/s",
-        lambda t: _smoothed_derivative(t, arr("pitch_deck_rad"), 0.05),
-    )
-    # products where meaningful: linear tyre force (slip x load), speed-dependent brake friction
-    for w in ("front", "rear"):
-        terms[f"slip_{w}*Fz_{w}"] = (
-            (f"slip_{w}", f"fz_{w}_N"),
-            "N",
-            lambda t, w=w: arr(f"slip_{w}") * arr(f"fz_{w}_N"),
-        )
-    terms["brake*v"] = (("brake", "speed_mps"), "m/s", lambda t: arr("brake") * arr("speed_mps"))
-    return terms
-
-
-def feature_library(
-    simulated: pd.DataFrame,
-    columns: Sequence[str] | None = None,
-    brake_delays_s: Sequence[float] = DEFAULT_LIBRARY_DELAYS_S,
-) -> pd.DataFrame:
-    """Candidate terms for :class:`SparseResidualModel` from the simulated states and inputs.
-
-    Terms (name [unit] <- source columns):
-
-    ``1`` [1]; ``v`` [m/s], ``v^2`` [(m/s)^2], ``v|v|`` [(m/s)^2] (sign-preserving drag form)
-    <- ``speed_mps``; ``slip_front``, ``slip_rear`` [1]; ``Fz_front``, ``Fz_rear`` [N]
-    <- ``fz_*_N``; ``Fx_front``, ``Fx_rear`` [N] <- ``fx_*_N``; ``brake`` [1],
-    ``brake(t-50ms)`` [1] (one per ``brake_delays_s``: ``brake(t - d)``, held at the first value
-    before the record), ``dbrake/dt`` [1/s] (central differences); ``pitch`` [rad],
-    ``pitch_rate`` [rad/s] (Savitzky-Golay, 50 ms) <- ``pitch_deck_rad``; products
-    ``slip_front*Fz_front``, ``slip_rear*Fz_rear`` [N] (linear tyre force ~ C slip Fz) and
-    ``brake*v`` [m/s] (speed-dependent brake friction).
-
-    Parameters
-    ----------
-    simulated : pandas.DataFrame
-        The simulation on the target's time base (e.g.
-        :func:`~scooter_drake.diagnosis.residuals.aligned_simulation`), with ``time_s`` [s].
-    columns : sequence of str, optional
-        Term names to build; default every term whose source columns exist.
-    brake_delays_s : sequence of float
-        Delays of the brake copies [s].
-
-    Returns
-    -------
-    pandas.DataFrame
-        One column per term, same index; ``attrs["units"]`` maps term -> unit.
-
-    Raises
-    ------
-    ValueError
-        No ``time_s``, unknown term, a requested term's source column missing, NaN values,
-        negative delay.
-    """
-    _require_columns(simulated, [TIME], "simulated")
-    t = _time_base(simulated[TIME], "simulated time_s")
-    delays = []
-    for d in brake_delays_s:
-        d = float(d)
-        if not (math.isfinite(d) and d >= 0):
-            raise ValueError(f"brake delays must be finite and >= 0 s, got {d}")
-        delays.append(d)
-    terms = _library_terms(simulated, delays)
-    if columns is None:
-        names = [k for k, (src, _, _) in terms.items() if all(s in simulated.columns for s in src)]
-    else:
-        names = list(columns)
-        unknown = [k for k in names if k not in terms]
-        if unknown:
-            raise ValueError(f"unknown library term(s) {unknown}; known: {list(terms)}")
-        for k in names:
-            missing = [s for s in terms[k][0] if s not in simulated.columns]
-            if missing:
-                raise ValueError(f"term {k!r} needs simulated column(s) {missing}")
-    frame = pd.DataFrame({k: terms[k][2](t) for k in names}, index=simulated.index)
-    frame.attrs["units"] = {k: terms[k][1] for k in names}
-    return frame
-
-
-# --------------------------------------------------------------------------------------------
-# STLSQ
-# --------------------------------------------------------------------------------------------
-def _solve_gram(gram: np.ndarray, b: np.ndarray, n: int, alpha: float) -> np.ndarray:
-    if gram.shape[0] == 0:
-        return np.zeros(0)
-    if alpha > 0:
-        gram = gram + alpha * n * np.eye(gram.shape[0])
-    return np.linalg.lstsq(gram, b, rcond=1e-12)[0]
-
-
-def _stlsq_gram(gram, b, n, threshold, alpha, max_iter) -> np.ndarray:
-    p = gram.shape[0]
-    support = np.ones(p, dtype=bool)
-    xi = np.zeros(p)
-    xi[support] = _solve_gram(gram, b, n, alpha)
-    for _ in range(max_iter):
-        new = support & (np.abs(xi) >= threshold)
-        if np.array_equal(new, support):
-            break
-        support = new
-        xi = np.zeros(p)
-        if support.any():
-            xi[support] = _solve_gram(gram[np.ix_(support, support)], b[support], n, alpha)
-    support = support & (np.abs(xi) >= threshold)
-    xi = np.zeros(p)
-    if support.any():
-        xi[support] = _solve_gram(gram[np.ix_(support, support)], b[support], n, 0.0)
-    return xi
-
-
-def stlsq(
-    theta: np.ndarray, y: np.ndarray, threshold: float, alpha: float = 0.0, max_iter: int = 20
-) -> np.ndarray:
-    """Sequentially thresholded least squares (Brunton et al. 2016), on given columns.
-
-    Least squares (ridge when ``alpha > 0``), zero the coefficients with ``|xi| < threshold``,
-    refit on the remaining columns, until the support stops changing (at most ``max_iter``
-    rounds); then an ordinary least-squares refit on the final support. Solved through the
-    normal equations (``theta`` is formed once into its Gram matrix: each round costs
-    O(p^3), independent of n), which is accurate for the RMS-scaled, de-aliased library of
-    :class:`SparseResidualModel`.
-
-    Parameters
-    ----------
-    theta : numpy.ndarray, shape (n, p)
-        Library (already scaled: the threshold applies to these coefficients).
-    y : numpy.ndarray, shape (n,)
-        Target.
-    threshold : float
-        Smallest kept ``|xi|`` (>= 0).
-    alpha : float
-        Ridge weight relative to ``n`` (``alpha * n * ||xi||^2``).
-    max_iter : int
-        Largest number of thresholding rounds.
-
-    Returns
-    -------
-    numpy.ndarray, shape (p,)
-    """
-    theta = np.asarray(theta, dtype=np.float64)
-    y = np.asarray(y, dtype=np.float64)
-    if theta.ndim != 2 or y.ndim != 1 or theta.shape[0] != y.shape[0]:
-        raise ValueError(f"theta (n, p) and y (n,) mismatch: {theta.shape} and {y.shape}")
-    return _stlsq_gram(theta.T @ theta, theta.T @ y, len(y), threshold, alpha, max_iter)
-
-
-def _effective_n(e: np.ndarray) -> float:
-    n = len(e)
-    d = e - e.mean()
-    den = float(d @ d)
-    if den <= 0:
-        return float(n)
-    rho1 = float(np.clip(d[1:] @ d[:-1] / den, 0.0, 0.99))
-    return max(n * (1.0 - rho1) / (1.0 + rho1), 2.0)
+_PATH_COLUMNS = ["threshold", "n_terms", "terms", "rss", "aic", "bic", "cv_mse", "selected"]
 
 
 class SparseResidualModel:
@@ -419,7 +135,8 @@ class SparseResidualModel:
         Column dropped as a linear combination of earlier ones -> those columns joined by
         ``" + "`` (``""`` for an all-zero column).
     units_ : dict of str to str
-        Feature units (from ``X.attrs["units"]`` of :func:`feature_library`).
+        Feature units (from ``X.attrs["units"]`` of
+        :func:`~scooter_drake.diagnosis.features.feature_library`).
     n_samples_ : int
     """
 
@@ -475,10 +192,10 @@ class SparseResidualModel:
             raise ValueError("X has no feature column")
         if len(set(X.columns)) != X.shape[1]:
             raise ValueError("X has duplicated column names")
-        yv = _finite_array(y, "y").ravel()
+        yv = finite_array(y, "y").ravel()
         if len(yv) != len(X):
             raise ValueError(f"X has {len(X)} rows but y has {len(yv)} values")
-        xv = np.column_stack([_finite_array(X[c], f"feature {c}") for c in X.columns])
+        xv = np.column_stack([finite_array(X[c], f"feature {c}") for c in X.columns])
         if len(yv) < 3:
             raise ValueError("need at least 3 samples")
         return xv, yv
@@ -526,7 +243,7 @@ class SparseResidualModel:
 
         The refits are cached per support in ``prep`` (a path visits few supports).
         """
-        xi = _stlsq_gram(prep["gram"], prep["b"], prep["n"], lam, self.alpha, self.max_iter)
+        xi = stlsq_gram(prep["gram"], prep["b"], prep["n"], lam, self.alpha, self.max_iter)
         cols = list(prep["others"][xi != 0])
         if prep["mx"] is not None:
             beta_o = xi * prep["sy"] / prep["sx"]
@@ -567,7 +284,8 @@ class SparseResidualModel:
         Parameters
         ----------
         X : pandas.DataFrame
-            Named features (e.g. :func:`feature_library`), one row per sample.
+            Named features (e.g. :func:`~scooter_drake.diagnosis.features.feature_library`),
+            one row per sample.
         y : array_like
             Target, same length [target unit].
 
@@ -585,28 +303,10 @@ class SparseResidualModel:
         xv_all, y = self._prepare(X, y)
         names_all = list(X.columns)
         self.units_ = dict(X.attrs.get("units", {}))
-        self.n_samples_ = n = len(y)
+        self.n_samples_ = len(y)
 
         # drop all-zero columns and columns (numerically) in the span of earlier ones
-        keep: list[int] = []
-        aliases: dict[str, str] = {}
-        basis = np.zeros((n, 0))
-        for j in range(xv_all.shape[1]):
-            x = xv_all[:, j]
-            norm = float(np.sqrt(x @ x))
-            if norm == 0:
-                aliases[names_all[j]] = ""
-                continue
-            rest = x - basis @ (basis.T @ x) if basis.shape[1] else x
-            rest = rest - basis @ (basis.T @ rest) if basis.shape[1] else rest
-            if float(np.sqrt(rest @ rest)) < _ALIAS_TOL * norm:
-                c = np.linalg.lstsq(xv_all[:, keep], x, rcond=None)[0]
-                big = np.abs(c) * np.sqrt(np.sum(xv_all[:, keep] ** 2, 0)) > 1e-6 * norm
-                aliases[names_all[j]] = " + ".join(names_all[keep[i]] for i in np.flatnonzero(big))
-                continue
-            keep.append(j)
-            basis = np.column_stack([basis, rest / np.sqrt(rest @ rest)])
-        self.aliases_ = aliases
+        keep, self.aliases_ = independent_columns(xv_all, names_all)
         xv = xv_all[:, keep]
         names = [names_all[j] for j in keep]
         consts = [k for k in range(len(keep)) if np.ptp(xv[:, k]) == 0]
@@ -614,51 +314,11 @@ class SparseResidualModel:
         self.feature_names_in_ = names_all
         self._names = names
 
-        # full least-squares fit: effective n of its errors
-        full = _solve_ls(xv, y)
-        n_e = _effective_n(y - xv @ full) if self.effective_n else float(n)
-
-        rows = []
         if self.threshold is None:
-            cv_err = self._cv_errors(xv, y) if self.criterion == "cv" else None
-            seen: dict[tuple, int] = {}
-            lams = self._thresholds(xv, y)
-            for k, (lam, beta) in enumerate(zip(lams, self._fit_path(xv, y, lams), strict=True)):
-                support = tuple(np.flatnonzero(beta))
-                rss = float(np.sum((y - xv @ beta) ** 2))
-                kk = len(support)
-                lr = n_e * math.log(max(rss, 1e-300) / n)
-                rows.append(
-                    {
-                        "threshold": lam,
-                        "n_terms": kk,
-                        "terms": ", ".join(names[i] for i in support),
-                        "rss": rss,
-                        "aic": lr + 2 * kk,
-                        "bic": lr + kk * math.log(n_e),
-                        "cv_mse": cv_err[k] if cv_err is not None else math.nan,
-                        "selected": False,
-                        "_support": support,
-                    }
-                )
-                seen.setdefault(support, len(rows) - 1)
-            path = pd.DataFrame(rows)
-            score = path["cv_mse"] if self.criterion == "cv" else path[self.criterion]
-            best = float(score.min())
-            tol = 1e-12 * max(1.0, abs(best))
-            # ties -> the sparsest (largest threshold) model; then the middle of the run of
-            # thresholds giving that support (the edge of the run is the least stable point)
-            last = int(np.flatnonzero(score.to_numpy() <= best + tol)[-1])
-            same = [i for i, r in enumerate(rows) if r["_support"] == rows[last]["_support"]]
-            idx = same[len(same) // 2]
-            path.loc[idx, "selected"] = True
-            self.threshold_ = float(path.loc[idx, "threshold"])
-            self.path_ = path.drop(columns="_support")
+            self._select_threshold(xv, y, names)
         else:
             self.threshold_ = float(self.threshold)
-            self.path_ = pd.DataFrame(
-                columns=["threshold", "n_terms", "terms", "rss", "aic", "bic", "cv_mse", "selected"]
-            )
+            self.path_ = pd.DataFrame(columns=_PATH_COLUMNS)
 
         beta = self._fit_scaled(xv, y, self.threshold_)
         coef = pd.Series(0.0, index=names_all, dtype=float)
@@ -666,31 +326,80 @@ class SparseResidualModel:
         self.coef_ = coef
         self.active_features_ = [nm for nm, b in zip(names, beta, strict=True) if b != 0]
         self.score_ = self._r2(y, xv @ beta)
+        self._bootstrap_stability(xv, y, names, names_all)
+        return self
 
-        # bootstrap stability
+    def _threshold_path(self, xv, y, names) -> list[dict]:
+        """One row per threshold of the path: support, RSS, AIC, BIC (effective n), CV MSE."""
+        n = len(y)
+        # full least-squares fit: effective n of its errors
+        full = _solve_ls(xv, y)
+        n_e = ar1_effective_n(y - xv @ full) if self.effective_n else float(n)
+        cv_err = self._cv_errors(xv, y) if self.criterion == "cv" else None
+        lams = self._thresholds(xv, y)
+        rows = []
+        for k, (lam, beta) in enumerate(zip(lams, self._fit_path(xv, y, lams), strict=True)):
+            support = tuple(np.flatnonzero(beta))
+            rss = float(np.sum((y - xv @ beta) ** 2))
+            kk = len(support)
+            lr = n_e * math.log(max(rss, 1e-300) / n)
+            rows.append(
+                {
+                    "threshold": lam,
+                    "n_terms": kk,
+                    "terms": ", ".join(names[i] for i in support),
+                    "rss": rss,
+                    "aic": lr + 2 * kk,
+                    "bic": lr + kk * math.log(n_e),
+                    "cv_mse": cv_err[k] if cv_err is not None else math.nan,
+                    "selected": False,
+                    "_support": support,
+                }
+            )
+        return rows
+
+    def _select_threshold(self, xv, y, names) -> None:
+        """Set ``threshold_`` and ``path_``: the criterion's best support on the path."""
+        rows = self._threshold_path(xv, y, names)
+        path = pd.DataFrame(rows)
+        score = path["cv_mse"] if self.criterion == "cv" else path[self.criterion]
+        best = float(score.min())
+        tol = 1e-12 * max(1.0, abs(best))
+        # ties -> the sparsest (largest threshold) model; then the middle of the run of
+        # thresholds giving that support (the edge of the run is the least stable point)
+        last = int(np.flatnonzero(score.to_numpy() <= best + tol)[-1])
+        same = [i for i, r in enumerate(rows) if r["_support"] == rows[last]["_support"]]
+        idx = same[len(same) // 2]
+        path.loc[idx, "selected"] = True
+        self.threshold_ = float(path.loc[idx, "threshold"])
+        self.path_ = path.drop(columns="_support")
+
+    def _bootstrap_stability(self, xv, y, names, names_all) -> None:
+        """Set ``stability_``, ``coef_sd_``, ``stable_features_`` (moving-block bootstrap)."""
+        n = len(y)
         self.stability_ = pd.Series(math.nan, index=names_all, dtype=float)
         self.coef_sd_ = pd.Series(math.nan, index=names_all, dtype=float)
         self.stable_features_ = list(self.active_features_) if self.n_bootstrap == 0 else []
-        if self.n_bootstrap > 0:
-            rng = np.random.default_rng(self.random_state)
-            L = self.block_length or max(int(math.ceil(n ** (1 / 3))), n // 100, 1)
-            L = int(min(max(L, 1), n))
-            n_blocks = int(math.ceil(n / L))
-            picks = np.zeros(len(names))
-            draws = np.zeros((self.n_bootstrap, len(names)))
-            for b in range(self.n_bootstrap):
-                starts = rng.integers(0, n - L + 1, size=n_blocks)
-                idx = (starts[:, None] + np.arange(L)[None, :]).ravel()[:n]
-                bb = self._fit_scaled(xv[idx], y[idx], self.threshold_)
-                picks += bb != 0
-                draws[b] = bb
-            self.stability_[names] = picks / self.n_bootstrap
-            self.coef_sd_[names] = draws.std(axis=0, ddof=1) if self.n_bootstrap > 1 else 0.0
-            self.stable_features_ = [
-                f for f in self.active_features_ if self.stability_[f] >= self.stability_level
-            ]
-            self.block_length_ = L
-        return self
+        if self.n_bootstrap <= 0:
+            return
+        rng = np.random.default_rng(self.random_state)
+        L = self.block_length or max(int(math.ceil(n ** (1 / 3))), n // 100, 1)
+        L = int(min(max(L, 1), n))
+        n_blocks = int(math.ceil(n / L))
+        picks = np.zeros(len(names))
+        draws = np.zeros((self.n_bootstrap, len(names)))
+        for b in range(self.n_bootstrap):
+            starts = rng.integers(0, n - L + 1, size=n_blocks)
+            idx = (starts[:, None] + np.arange(L)[None, :]).ravel()[:n]
+            bb = self._fit_scaled(xv[idx], y[idx], self.threshold_)
+            picks += bb != 0
+            draws[b] = bb
+        self.stability_[names] = picks / self.n_bootstrap
+        self.coef_sd_[names] = draws.std(axis=0, ddof=1) if self.n_bootstrap > 1 else 0.0
+        self.stable_features_ = [
+            f for f in self.active_features_ if self.stability_[f] >= self.stability_level
+        ]
+        self.block_length_ = L
 
     def _cv_errors(self, xv, y) -> np.ndarray:
         n = len(y)
@@ -728,15 +437,15 @@ class SparseResidualModel:
         self._check_fitted()
         if not isinstance(X, pd.DataFrame):
             raise ValueError("X must be a pandas DataFrame of named features")
-        _require_columns(X, self.active_features_, "X")
+        require_columns(X, self.active_features_, "X")
         out = np.zeros(len(X))
         for f in self.active_features_:
-            out += self.coef_[f] * _finite_array(X[f], f"feature {f}")
+            out += self.coef_[f] * finite_array(X[f], f"feature {f}")
         return out
 
     def score(self, X: pd.DataFrame, y) -> float:
         """R^2 of the prediction on ``(X, y)``."""
-        yv = _finite_array(y, "y").ravel()
+        yv = finite_array(y, "y").ravel()
         yhat = self.predict(X)
         if len(yv) != len(yhat):
             raise ValueError(f"X has {len(yhat)} rows but y has {len(yv)} values")
@@ -745,12 +454,6 @@ class SparseResidualModel:
 
 def _solve_ls(theta, y):
     return np.linalg.lstsq(theta, y, rcond=None)[0]
-
-
-def _coef_unit(target_unit: str, feature_unit: str) -> str:
-    if feature_unit in ("", "1"):
-        return target_unit
-    return f"{target_unit} per {feature_unit}"
 
 
 def describe(
@@ -802,7 +505,7 @@ def describe(
         c = float(model.coef_[f])
         sign = "-" if c < 0 else ("" if k == 0 else "+")
         mag = f"{abs(c):.3g}"
-        unit = _coef_unit(target_unit, u.get(f, "?"))
+        unit = coef_unit(target_unit, u.get(f, "?"))
         alias = [a for a, b in model.aliases_.items() if b == f]
         also = f" (= {', '.join(alias)} on these data)" if alias else ""
         term = f"{mag} [{unit}]" if f == "1" else f"{mag} * {f}{also} [{unit}]"
@@ -816,323 +519,3 @@ def describe(
         if unstable:
             text += f"; unstable: {', '.join(unstable)}"
     return text + ")"
-
-
-def describe_residuals(
-    run,
-    simulated: pd.DataFrame,
-    t_b_sim: float,
-    *,
-    total_mass_kg: float | None = None,
-    signals: Sequence[str] | None = None,
-    **model_kwargs,
-) -> pd.DataFrame:
-    """Sparse models of a run's residuals on the simulation's library (one row per target).
-
-    Targets: the longitudinal residual (``m * (a_x,meas - a_x,sim)`` [N] with
-    ``total_mass_kg``, else the acceleration residual [m/s^2]) and every gyro residual
-    [rad/s] present in both frames (or those in ``signals``). Each is fitted by
-    :class:`SparseResidualModel` on :func:`feature_library` of the aligned simulation over the
-    whole overlap of the records.
-
-    Parameters
-    ----------
-    run : PreparedRun-like or tuple
-        ``.data`` and ``.t_brake_s`` [s], or a ``(frame, t_b)`` tuple.
-    simulated : pandas.DataFrame
-        Simulation of the same maneuver.
-    t_b_sim : float
-        Braking onset of the simulation [s].
-    total_mass_kg : float, optional
-        Scooter + rider mass [kg] for the force target.
-    signals : sequence of str, optional
-        Residual signals to model; default ``ax_deck_mps2`` and the ``gyro_*`` columns.
-    **model_kwargs
-        Passed to :class:`SparseResidualModel` (default ``n_bootstrap=30``).
-
-    Returns
-    -------
-    pandas.DataFrame
-        ``target``, ``unit``, ``description`` (:func:`describe`), ``r2``, ``terms``,
-        ``stable_terms``, ``threshold``.
-
-    Raises
-    ------
-    ValueError
-        No target signal in both frames, or the checks of the underlying functions.
-    """
-    from .residuals import _run_frame, aligned_simulation, residual_series
-
-    data, t_b = _run_frame(run)
-    if signals is None:
-        signals = [
-            c
-            for c in data.columns
-            if (c == "ax_deck_mps2" or c.startswith("gyro_")) and c in simulated.columns
-        ]
-    else:
-        signals = [c for c in signals if c in data.columns and c in simulated.columns]
-    if not signals:
-        raise ValueError("no residual target (ax_deck_mps2 or gyro_*) in both frames")
-    res = residual_series(data, simulated, signals, t_b, t_b_sim)
-    sim = aligned_simulation(data, simulated, t_b, t_b_sim)
-    library = feature_library(sim)
-    model_kwargs.setdefault("n_bootstrap", 30)
-    rows = []
-    for s in signals:
-        if s == "ax_deck_mps2" and total_mass_kg is not None:
-            y, name, unit = longitudinal_force_residual(res, total_mass_kg), "F_res", "N"
-        elif s == "ax_deck_mps2":
-            y, name, unit = res[s], "a_x residual", "m/s^2"
-        else:
-            y, name, unit = res[s], f"{s} residual", "rad/s"
-        model = SparseResidualModel(**model_kwargs).fit(library, y)
-        rows.append(
-            {
-                "target": name,
-                "unit": unit,
-                "description": describe(model, name, unit),
-                "r2": model.score_,
-                "terms": ", ".join(model.active_features_),
-                "stable_terms": ", ".join(model.stable_features_),
-                "threshold": model.threshold_,
-            }
-        )
-    return pd.DataFrame(rows)
-
-
-# --------------------------------------------------------------------------------------------
-# pooled law of a residual over the braking phase (best subset, all runs together)
-# --------------------------------------------------------------------------------------------
-#: Terms of :func:`braking_residual_law` for the longitudinal residual force [N].
-FORCE_LAW_TERMS: tuple[str, ...] = (
-    "1",
-    "v",
-    "v^2",
-    "brake",
-    "slip_front*Fz_front",
-    "slip_rear*Fz_rear",
-)
-#: ... and for a body (gyro) residual [rad/s].
-BODY_LAW_TERMS: tuple[str, ...] = ("1", "v", "v^2", "brake", "pitch", "pitch_rate")
-#: A law is reported as significant when its BIC is this much below the empty model's.
-LAW_BIC_THRESHOLD = 10.0
-
-
-@dataclasses.dataclass
-class ResidualLaw:
-    """The sparse law a residual follows over the braking phase of a set of runs.
-
-    ``coef`` maps each selected term to its coefficient in ``target unit per term unit``;
-    ``subsets`` scores every subset tried (BIC with the effective sample size, leave-one-run-out
-    prediction RMSE).
-    """
-
-    target: str
-    unit: str
-    terms: tuple
-    coef: dict
-    units: dict
-    r2: float
-    delta_bic: float  # selected law vs no term (negative: the law explains structure)
-    loro_rmse: float  # leave-one-run-out prediction RMSE of the selected law [target unit]
-    empty_rmse: float  # RMS of the residual itself [target unit]
-    n: int
-    n_runs: int
-    window: str
-    subsets: pd.DataFrame
-    selection: str = ""
-
-    @property
-    def significant(self) -> bool:
-        return bool(self.terms) and self.delta_bic < -LAW_BIC_THRESHOLD
-
-    def describe(self) -> str:
-        where = f"{self.window}, {self.n_runs} runs pooled, {self.n} samples"
-        if not self.significant:
-            return (
-                f"{self.target}: no term explains the residual beyond its noise ({where}; "
-                f"best law {' + '.join(self.terms) or 'none'} at delta BIC "
-                f"{self.delta_bic:.1f} > -{LAW_BIC_THRESHOLD:g})"
-            )
-        parts = []
-        for k, term in enumerate(self.terms):
-            c = self.coef[term]
-            sign = "-" if c < 0 else ("" if k == 0 else "+")
-            unit = _coef_unit(self.unit, self.units.get(term, "1"))
-            body = f"{abs(c):.3g} [{unit}]" if term == "1" else f"{abs(c):.3g} * {term} [{unit}]"
-            parts.append(f"{sign}{body}" if k == 0 else f"{sign} {body}")
-        text = f"{self.target} behaves like " + " ".join(parts)
-        text += (
-            f" ({where}; delta BIC {self.delta_bic:.0f} vs no term; leave-one-run-out RMSE "
-            f"{self.loro_rmse:.3g} vs {self.empty_rmse:.3g} {self.unit} without)"
-        )
-        if self.terms == ("v^2",) and self.coef["v^2"] < 0 and self.unit == "N":
-            cda = -2.0 * self.coef["v^2"] / 1.2
-            text += f"; a drag-like force, C_d A = {cda:.3g} m^2 at rho = 1.2 kg/m^3"
-        return text
-
-
-def _effective_fraction(residuals: Sequence[np.ndarray]) -> float:
-    """N_eff / N from the pooled lag-1 autocorrelation of per-run residuals (AR(1))."""
-    lagged = sum(float(e[1:] @ e[:-1]) for e in residuals if len(e) > 1)
-    squares = sum(float(e[:-1] @ e[:-1]) for e in residuals if len(e) > 1)
-    rho = min(max(lagged / squares if squares > 0 else 0.0, 0.0), 0.999)
-    return (1.0 - rho) / (1.0 + rho)
-
-
-def braking_residual_law(
-    runs,
-    frames: dict,
-    t_b_sim: float,
-    signal: str = "ax_deck_mps2",
-    *,
-    scale: float = 1.0,
-    target: str | None = None,
-    unit: str | None = None,
-    terms: Sequence[str] | None = None,
-    start_s: float = 0.1,
-    end_s: float = 2.0,
-    min_speed_mps: float = 0.5,
-    max_terms: int = 3,
-) -> ResidualLaw:
-    """Best-subset law of one residual over the braking phase, all runs pooled.
-
-    The residual (measured - simulated, aligned at each run's onset, times ``scale``: the total
-    mass turns the a_x residual into the longitudinal residual force [N]) is taken from
-    ``start_s`` after the onset (past the onset transient, whose residual is timing) to
-    ``end_s`` or until the simulated speed falls below ``min_speed_mps`` (a scooter at rest has
-    no speed law). Pooling the runs of every level spans speeds from the cruise to the stop and
-    several brake levels, which separates ``1``, ``v`` and ``v^2`` where one short window of one
-    run cannot. Every subset of at most ``max_terms`` of ``terms`` is fitted by least squares and
-    scored by its leave-one-run-out prediction error (each run predicted by the law fitted on
-    the others); the sparsest subset within one standard error of the best is selected (terms
-    that only absorb run-to-run differences do not predict a left-out run). It is reported
-    significant when its ``BIC = N_eff ln(RSS / N) + k ln(N_eff)`` is more than
-    ``LAW_BIC_THRESHOLD`` below the empty model's, ``N_eff`` from the lag-1 autocorrelation of
-    the full-library fit's residual (the noise, if the library holds the law).
-
-    Parameters
-    ----------
-    runs : sequence of PreparedRun-like
-        ``.data`` (with ``time_s`` and ``signal``), ``.t_brake_s`` [s], ``.braking_level``.
-    frames : dict
-        Simulations by braking level (``simulate_levels``) or by run id, with the library's
-        source columns (``speed_mps``, ``brake``, ``slip_*``, ``fz_*_N``, ``pitch_deck_rad``).
-    t_b_sim : float
-        Braking onset of the simulations [s].
-
-    Returns
-    -------
-    ResidualLaw
-
-    Raises
-    ------
-    ValueError
-        No run with samples in the window, ``signal`` absent, unknown term.
-    """
-    from itertools import combinations
-
-    from .residuals import aligned_simulation, residual_series
-
-    if terms is None:
-        terms = FORCE_LAW_TERMS if signal == "ax_deck_mps2" else BODY_LAW_TERMS
-    terms = tuple(terms)
-    ys, xs, units = [], [], {}
-    for run in runs:
-        sim = frames.get(getattr(run, "run_id", None))
-        if sim is None:
-            sim = frames[run.braking_level]
-        if signal not in run.data or signal not in sim:
-            raise ValueError(f"run {getattr(run, 'run_id', '?')}: no column {signal!r}")
-        res = residual_series(run.data, sim, [signal], run.t_brake_s, t_b_sim)
-        aligned = aligned_simulation(run.data, sim, run.t_brake_s, t_b_sim)
-        keep = (res["t_rel_s"] >= start_s) & (res["t_rel_s"] <= end_s)
-        keep &= aligned["speed_mps"].to_numpy() >= min_speed_mps
-        if keep.sum() < 10:
-            continue
-        library = feature_library(aligned[keep.to_numpy()].reset_index(drop=True), terms)
-        units.update(library.attrs["units"])
-        xs.append(library.to_numpy())
-        ys.append(scale * res[signal].to_numpy()[keep.to_numpy()])
-    if not ys:
-        raise ValueError(f"no run has samples of {signal} in the braking window")
-    y, X = np.concatenate(ys), np.vstack(xs)
-    n = len(y)
-    bounds = np.cumsum([0] + [len(v) for v in ys])
-
-    def fit(cols):
-        if not cols:
-            return np.zeros(0), y.copy()
-        A = X[:, cols]
-        beta = np.linalg.lstsq(A, y, rcond=None)[0]
-        return beta, y - A @ beta
-
-    _, full = fit(list(range(len(terms))))
-    n_eff = max(
-        n * _effective_fraction([full[a:b] for a, b in zip(bounds, bounds[1:], strict=False)]), 2.0
-    )
-
-    def bic(rss, k):
-        return n_eff * math.log(max(rss, 1e-300) / n) + k * math.log(n_eff)
-
-    def loro_errors(cols):
-        if not cols or len(ys) < 2:
-            return fit(cols)[1]
-        errors = []
-        for a, b in zip(bounds, bounds[1:], strict=False):
-            train = np.r_[0:a, b:n]
-            beta = np.linalg.lstsq(X[train][:, cols], y[train], rcond=None)[0]
-            errors.append(y[a:b] - X[a:b, cols] @ beta)
-        return np.concatenate(errors)
-
-    def loro(cols):
-        return float(np.sqrt(np.mean(loro_errors(cols) ** 2)))
-
-    rows = []
-    for k in range(0, min(max_terms, len(terms)) + 1):
-        for cols in combinations(range(len(terms)), k):
-            beta, e = fit(list(cols))
-            rows.append(
-                {
-                    "terms": " + ".join(terms[c] for c in cols) or "(none)",
-                    "k": k,
-                    "bic": bic(float(e @ e), k),
-                    "loro_rmse": loro(list(cols)),
-                    "cols": cols,
-                    "beta": beta,
-                }
-            )
-    table = pd.DataFrame(rows)
-    empty_bic = float(table.loc[table.k == 0, "bic"].iloc[0])
-    table["delta_bic"] = table["bic"] - empty_bic
-    # one-standard-error rule (Breiman et al. 1984) on the leave-one-run-out error: the sparsest
-    # subset whose prediction MSE is within one standard error of the best one's (terms that
-    # only soak up run-to-run differences do not predict a left-out run)
-    table = table.sort_values(["loro_rmse", "k"]).reset_index(drop=True)
-    best_cols = list(table.iloc[0]["cols"])
-    e_best = loro_errors(best_cols)
-    mse_best = float(np.mean(e_best**2))
-    se = float(np.std(e_best**2)) / math.sqrt(max(n * _effective_fraction([e_best]), 1.0))
-    within = table[table.loro_rmse**2 <= mse_best + se]
-    pick = within.sort_values(["k", "loro_rmse"]).iloc[0]
-    cols = list(pick["cols"])
-    _, e = fit(cols)
-    r2 = 1.0 - float(e @ e) / float(((y - y.mean()) ** 2).sum()) if n > 1 else 0.0
-    return ResidualLaw(
-        target=target or f"the {signal} residual",
-        unit=unit or "1",
-        terms=tuple(terms[c] for c in cols),
-        coef={terms[c]: float(b) for c, b in zip(cols, pick["beta"], strict=True)},
-        units=units,
-        r2=r2,
-        delta_bic=float(pick["bic"]) - empty_bic,
-        loro_rmse=loro(cols),
-        empty_rmse=float(np.sqrt(np.mean(y**2))),
-        n=n,
-        n_runs=len(ys),
-        window=f"braking phase t_b + {start_s:g} s to t_b + {end_s:g} s or v < {min_speed_mps:g}"
-        " m/s",
-        subsets=table.drop(columns=["cols", "beta"]).head(12),
-        selection="one-standard-error rule on the leave-one-run-out error",
-    )

@@ -1,0 +1,309 @@
+"""Best-subset laws of a residual over the braking phase, all runs pooled.
+
+:func:`best_subset_residual_law` is an exhaustive best-subset regression (not SINDy / STLSQ:
+every subset of at most ``max_terms`` candidate terms is fitted by ordinary least squares and
+scored), of one residual (measured - simulated, aligned at each run's onset, times ``scale``:
+the total mass [kg] turns the a_x residual [m/s^2] into the longitudinal residual force [N]).
+
+* **window** - from ``start_s`` [s] after the onset (past the onset transient, whose residual
+  is timing) to ``end_s`` [s] or until the simulated speed falls below ``min_speed_mps`` [m/s]
+  (a scooter at rest has no speed law). Pooling the runs of every level spans speeds from the
+  cruise to the stop and several brake levels, which separates ``1``, ``v`` and ``v^2`` where
+  one short window of one run cannot.
+* **selection** - each subset is scored by its leave-one-run-out prediction error (each run
+  predicted by the law fitted on the others); the sparsest subset within one standard error
+  of the best is selected (Breiman et al. 1984; terms that only absorb run-to-run differences
+  do not predict a left-out run).
+* **significance** - the law is reported significant when its
+  ``BIC = N_eff ln(RSS / N) + k ln(N_eff)`` is more than :data:`LAW_BIC_THRESHOLD` below the
+  empty model's, ``N_eff`` from the lag-1 autocorrelation of the full-library fit's residual
+  (the noise, if the library holds the law).
+
+The candidate terms are those of :func:`~scooter_drake.diagnosis.features.feature_library`
+(:data:`FORCE_LAW_TERMS` for the force, :data:`BODY_LAW_TERMS` for a gyro residual [rad/s]).
+Pure numpy / pandas (no Drake).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+from itertools import combinations
+
+import numpy as np
+import pandas as pd
+
+from .features import coef_unit, feature_library
+from .residuals import aligned_simulation, residual_series
+
+__all__ = [
+    "BODY_LAW_TERMS",
+    "FORCE_LAW_TERMS",
+    "LAW_BIC_THRESHOLD",
+    "ResidualLaw",
+    "best_subset_residual_law",
+]
+
+#: Terms of :func:`best_subset_residual_law` for the longitudinal residual force [N].
+FORCE_LAW_TERMS: tuple[str, ...] = (
+    "1",
+    "v",
+    "v^2",
+    "brake",
+    "slip_front*Fz_front",
+    "slip_rear*Fz_rear",
+)
+#: ... and for a body (gyro) residual [rad/s].
+BODY_LAW_TERMS: tuple[str, ...] = ("1", "v", "v^2", "brake", "pitch", "pitch_rate")
+#: A law is reported as significant when its BIC is this much below the empty model's.
+LAW_BIC_THRESHOLD = 10.0
+
+
+@dataclasses.dataclass
+class ResidualLaw:
+    """The best-subset law a residual follows over the braking phase of a set of runs.
+
+    ``coef`` maps each selected term to its coefficient in ``target unit per term unit``;
+    ``subsets`` scores every subset tried (BIC with the effective sample size, leave-one-run-out
+    prediction RMSE).
+    """
+
+    target: str
+    unit: str
+    terms: tuple
+    coef: dict
+    units: dict
+    r2: float
+    delta_bic: float  # selected law vs no term (negative: the law explains structure)
+    loro_rmse: float  # leave-one-run-out prediction RMSE of the selected law [target unit]
+    empty_rmse: float  # RMS of the residual itself [target unit]
+    n: int
+    n_runs: int
+    window: str
+    subsets: pd.DataFrame
+    selection: str = ""
+
+    @property
+    def significant(self) -> bool:
+        return bool(self.terms) and self.delta_bic < -LAW_BIC_THRESHOLD
+
+    def describe(self) -> str:
+        where = f"{self.window}, {self.n_runs} runs pooled, {self.n} samples"
+        if not self.significant:
+            return (
+                f"{self.target}: no term explains the residual beyond its noise ({where}; "
+                f"best law {' + '.join(self.terms) or 'none'} at delta BIC "
+                f"{self.delta_bic:.1f} > -{LAW_BIC_THRESHOLD:g})"
+            )
+        parts = []
+        for k, term in enumerate(self.terms):
+            c = self.coef[term]
+            sign = "-" if c < 0 else ("" if k == 0 else "+")
+            unit = coef_unit(self.unit, self.units.get(term, "1"))
+            body = f"{abs(c):.3g} [{unit}]" if term == "1" else f"{abs(c):.3g} * {term} [{unit}]"
+            parts.append(f"{sign}{body}" if k == 0 else f"{sign} {body}")
+        text = f"{self.target} behaves like " + " ".join(parts)
+        text += (
+            f" ({where}; delta BIC {self.delta_bic:.0f} vs no term; leave-one-run-out RMSE "
+            f"{self.loro_rmse:.3g} vs {self.empty_rmse:.3g} {self.unit} without)"
+        )
+        if self.terms == ("v^2",) and self.coef["v^2"] < 0 and self.unit == "N":
+            cda = -2.0 * self.coef["v^2"] / 1.2
+            text += f"; a drag-like force, C_d A = {cda:.3g} m^2 at rho = 1.2 kg/m^3"
+        return text
+
+
+def _effective_fraction(residuals: Sequence[np.ndarray]) -> float:
+    """N_eff / N from the pooled lag-1 autocorrelation of per-run residuals (AR(1))."""
+    lagged = sum(float(e[1:] @ e[:-1]) for e in residuals if len(e) > 1)
+    squares = sum(float(e[:-1] @ e[:-1]) for e in residuals if len(e) > 1)
+    rho = min(max(lagged / squares if squares > 0 else 0.0, 0.0), 0.999)
+    return (1.0 - rho) / (1.0 + rho)
+
+
+@dataclasses.dataclass(frozen=True)
+class _Pool:
+    """The braking-window samples of every run, stacked: target ``y``, library ``X``, and the
+    row offsets ``bounds`` of the runs (``n_runs + 1`` values)."""
+
+    y: np.ndarray
+    X: np.ndarray
+    bounds: np.ndarray
+
+    @property
+    def n(self) -> int:
+        return len(self.y)
+
+    @property
+    def n_runs(self) -> int:
+        return len(self.bounds) - 1
+
+    def run_slices(self):
+        """(first row, end row) of each run."""
+        return zip(self.bounds, self.bounds[1:], strict=False)
+
+    def fit(self, cols: list[int]) -> tuple[np.ndarray, np.ndarray]:
+        """(least-squares coefficients, residual) of ``y`` on the columns ``cols``."""
+        if not cols:
+            return np.zeros(0), self.y.copy()
+        A = self.X[:, cols]
+        beta = np.linalg.lstsq(A, self.y, rcond=None)[0]
+        return beta, self.y - A @ beta
+
+    def loro_errors(self, cols: list[int]) -> np.ndarray:
+        """Leave-one-run-out prediction errors (in-sample errors with fewer than 2 runs)."""
+        if not cols or self.n_runs < 2:
+            return self.fit(cols)[1]
+        errors = []
+        for a, b in self.run_slices():
+            train = np.r_[0:a, b : self.n]
+            beta = np.linalg.lstsq(self.X[train][:, cols], self.y[train], rcond=None)[0]
+            errors.append(self.y[a:b] - self.X[a:b, cols] @ beta)
+        return np.concatenate(errors)
+
+    def loro_rmse(self, cols: list[int]) -> float:
+        """RMS of :meth:`loro_errors` [target unit]."""
+        return float(np.sqrt(np.mean(self.loro_errors(cols) ** 2)))
+
+
+def _pool_braking_window(runs, frames, t_b_sim, signal, scale, terms, window):
+    """(:class:`_Pool`, term units) of the runs' samples in ``window`` = (start_s, end_s,
+    min_speed_mps); runs with fewer than 10 samples there are skipped."""
+    start_s, end_s, min_speed_mps = window
+    ys, xs, units = [], [], {}
+    for run in runs:
+        sim = frames.get(getattr(run, "run_id", None))
+        if sim is None:
+            sim = frames[run.braking_level]
+        if signal not in run.data or signal not in sim:
+            raise ValueError(f"run {getattr(run, 'run_id', '?')}: no column {signal!r}")
+        res = residual_series(run.data, sim, [signal], run.t_brake_s, t_b_sim)
+        aligned = aligned_simulation(run.data, sim, run.t_brake_s, t_b_sim)
+        keep = (res["t_rel_s"] >= start_s) & (res["t_rel_s"] <= end_s)
+        keep &= aligned["speed_mps"].to_numpy() >= min_speed_mps
+        if keep.sum() < 10:
+            continue
+        library = feature_library(aligned[keep.to_numpy()].reset_index(drop=True), terms)
+        units.update(library.attrs["units"])
+        xs.append(library.to_numpy())
+        ys.append(scale * res[signal].to_numpy()[keep.to_numpy()])
+    if not ys:
+        raise ValueError(f"no run has samples of {signal} in the braking window")
+    bounds = np.cumsum([0] + [len(v) for v in ys])
+    return _Pool(np.concatenate(ys), np.vstack(xs), bounds), units
+
+
+def _subset_table(pool: _Pool, terms: tuple, max_terms: int, n_eff: float):
+    """(every subset of at most ``max_terms`` terms with its BIC and leave-one-run-out RMSE,
+    sorted by that RMSE then size; the empty model's BIC)."""
+
+    def bic(rss, k):
+        return n_eff * math.log(max(rss, 1e-300) / pool.n) + k * math.log(n_eff)
+
+    rows = []
+    for k in range(0, min(max_terms, len(terms)) + 1):
+        for cols in combinations(range(len(terms)), k):
+            beta, e = pool.fit(list(cols))
+            rows.append(
+                {
+                    "terms": " + ".join(terms[c] for c in cols) or "(none)",
+                    "k": k,
+                    "bic": bic(float(e @ e), k),
+                    "loro_rmse": pool.loro_rmse(list(cols)),
+                    "cols": cols,
+                    "beta": beta,
+                }
+            )
+    table = pd.DataFrame(rows)
+    empty_bic = float(table.loc[table.k == 0, "bic"].iloc[0])
+    table["delta_bic"] = table["bic"] - empty_bic
+    return table.sort_values(["loro_rmse", "k"]).reset_index(drop=True), empty_bic
+
+
+def _one_standard_error_pick(table: pd.DataFrame, pool: _Pool) -> pd.Series:
+    """The sparsest subset whose leave-one-run-out MSE is within one standard error of the
+    best one's (one-standard-error rule, Breiman et al. 1984); ``table`` sorted best first."""
+    e_best = pool.loro_errors(list(table.iloc[0]["cols"]))
+    mse_best = float(np.mean(e_best**2))
+    se = float(np.std(e_best**2)) / math.sqrt(max(pool.n * _effective_fraction([e_best]), 1.0))
+    within = table[table.loro_rmse**2 <= mse_best + se]
+    return within.sort_values(["k", "loro_rmse"]).iloc[0]
+
+
+def best_subset_residual_law(
+    runs,
+    frames: dict,
+    t_b_sim: float,
+    signal: str = "ax_deck_mps2",
+    *,
+    scale: float = 1.0,
+    target: str | None = None,
+    unit: str | None = None,
+    terms: Sequence[str] | None = None,
+    start_s: float = 0.1,
+    end_s: float = 2.0,
+    min_speed_mps: float = 0.5,
+    max_terms: int = 3,
+) -> ResidualLaw:
+    """Best-subset law of one residual over the braking phase, all runs pooled.
+
+    Window, selection and significance: see the module docstring
+    (:mod:`scooter_drake.diagnosis.laws`).
+
+    Parameters
+    ----------
+    runs : sequence of PreparedRun-like
+        ``.data`` (with ``time_s`` and ``signal``), ``.t_brake_s`` [s], ``.braking_level``.
+    frames : dict
+        Simulations by braking level (``simulate_levels``) or by run id, with the library's
+        source columns (``speed_mps``, ``brake``, ``slip_*``, ``fz_*_N``, ``pitch_deck_rad``).
+    t_b_sim : float
+        Braking onset of the simulations [s].
+    signal, scale, target, unit : str, float, str, str
+        Residual column, its factor (e.g. the total mass [kg]), the law's name and unit.
+    terms : sequence of str, optional
+        Candidate terms (default :data:`FORCE_LAW_TERMS` for ``ax_deck_mps2``, else
+        :data:`BODY_LAW_TERMS`); ``max_terms`` the largest subset.
+    start_s, end_s, min_speed_mps : float
+        The window: ``t_b + start_s`` to ``t_b + end_s`` [s] while ``v >= min_speed_mps``.
+
+    Returns
+    -------
+    ResidualLaw
+
+    Raises
+    ------
+    ValueError
+        No run with samples in the window, ``signal`` absent, unknown term.
+    """
+    if terms is None:
+        terms = FORCE_LAW_TERMS if signal == "ax_deck_mps2" else BODY_LAW_TERMS
+    terms = tuple(terms)
+    window = (start_s, end_s, min_speed_mps)
+    pool, units = _pool_braking_window(runs, frames, t_b_sim, signal, scale, terms, window)
+    y, n = pool.y, pool.n
+    _, full = pool.fit(list(range(len(terms))))
+    n_eff = max(n * _effective_fraction([full[a:b] for a, b in pool.run_slices()]), 2.0)
+    table, empty_bic = _subset_table(pool, terms, max_terms, n_eff)
+    pick = _one_standard_error_pick(table, pool)
+    cols = list(pick["cols"])
+    _, e = pool.fit(cols)
+    r2 = 1.0 - float(e @ e) / float(((y - y.mean()) ** 2).sum()) if n > 1 else 0.0
+    return ResidualLaw(
+        target=target or f"the {signal} residual",
+        unit=unit or "1",
+        terms=tuple(terms[c] for c in cols),
+        coef={terms[c]: float(b) for c, b in zip(cols, pick["beta"], strict=True)},
+        units=units,
+        r2=r2,
+        delta_bic=float(pick["bic"]) - empty_bic,
+        loro_rmse=pool.loro_rmse(cols),
+        empty_rmse=float(np.sqrt(np.mean(y**2))),
+        n=n,
+        n_runs=pool.n_runs,
+        window=f"braking phase t_b + {start_s:g} s to t_b + {end_s:g} s or v < {min_speed_mps:g}"
+        " m/s",
+        subsets=table.drop(columns=["cols", "beta"]).head(12),
+        selection="one-standard-error rule on the leave-one-run-out error",
+    )
