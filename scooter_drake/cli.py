@@ -53,9 +53,8 @@ def _output_path(text: str) -> Path:
     return path
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="scooter-drake", description=__doc__.split("\n")[0])
-    sub = parser.add_subparsers(dest="command", parser_class=_Parser)
+def _add_simulate(sub) -> None:
+    """The ``simulate`` sub-command's arguments."""
     sim = sub.add_parser("simulate", help="simulate a braking maneuver")
     sim.add_argument(
         "--braking",
@@ -79,8 +78,16 @@ def build_parser() -> argparse.ArgumentParser:
         "--meshcat", action="store_true", help="show the maneuver live in Meshcat (browser)"
     )
     sim.add_argument("--replay", type=Path, help="write a self-contained HTML replay here")
+
+
+def _add_check(sub) -> None:
+    """The ``check`` sub-command's arguments."""
     check = sub.add_parser("check", help="validate a measured run or data set")
     check.add_argument("path", type=Path, help="run file (CSV/Parquet with YAML sidecar) or folder")
+
+
+def _add_rig(sub) -> None:
+    """The ``rig`` sub-command's arguments."""
     rig = sub.add_parser("rig", help="write a virtual measured campaign")
     rig.add_argument("--out", type=Path, default=Path("rig_data"), help="data set folder")
     rig.add_argument("--seed", type=int, default=None, help="random seed (default fixed)")
@@ -90,6 +97,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--config", type=Path, help="truth simulation config YAML (default: anatomical rider)"
     )
     rig.add_argument("--overwrite", action="store_true", help="replace an existing data set")
+
+
+def _add_tune(sub) -> None:
+    """The ``tune`` sub-command's arguments."""
     tune = sub.add_parser("tune", help="tune the rider gains to a measured data set")
     tune.add_argument("dataset", type=Path, help="data set folder")
     tune.add_argument("--out", type=Path, default=Path("tuned.yaml"), help="tuned parameter set")
@@ -106,6 +117,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     tune.add_argument("--population", type=int, help="GA population (default 120, Table 7)")
     tune.add_argument("--generations", type=int, help="GA generations (default 20, Table 7)")
+
+
+def _add_diagnose(sub) -> None:
+    """The ``diagnose`` sub-command's arguments."""
     diagnose = sub.add_parser("diagnose", help="find the physical effect the model lacks")
     diagnose.add_argument("dataset", type=Path, help="data set folder")
     diagnose.add_argument("--model", type=Path, help="(tuned) model YAML (default parameters)")
@@ -130,11 +145,19 @@ def build_parser() -> argparse.ArgumentParser:
         help="set the model's cruise speed per run to the measured one (scattered campaigns)",
     )
     diagnose.add_argument("--overwrite", action="store_true", help="replace an existing report")
+
+
+def _add_validate(sub) -> None:
+    """The ``validate`` sub-command's arguments."""
     validate = sub.add_parser("validate", help="validation report of a model on a data set")
     validate.add_argument("dataset", type=Path, help="data set folder")
     validate.add_argument("--model", type=Path, help="model YAML (default parameters)")
     validate.add_argument("--out", type=Path, default=Path("validation"), help="report folder")
     validate.add_argument("--overwrite", action="store_true", help="replace an existing report")
+
+
+def _add_sweep(sub) -> None:
+    """The ``sweep`` sub-command's arguments."""
     sweep = sub.add_parser("sweep", help="parameter sweep of braking runs: metrics table, plots")
     sweep.add_argument("spec", type=Path, help="sweep spec YAML (base config, parameters, metrics)")
     sweep.add_argument(
@@ -152,6 +175,18 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--workers", type=int, default=2, help="local worker processes (default 2)")
     sweep.add_argument("--no-plots", action="store_true", help="write the table only")
     sweep.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="scooter-drake", description=__doc__.split("\n")[0])
+    sub = parser.add_subparsers(dest="command", parser_class=_Parser)
+    _add_simulate(sub)
+    _add_check(sub)
+    _add_rig(sub)
+    _add_tune(sub)
+    _add_diagnose(sub)
+    _add_validate(sub)
+    _add_sweep(sub)
     return parser
 
 
@@ -360,6 +395,11 @@ def main(argv: list[str] | None = None) -> int:
     if not argv or (argv[0].startswith("-") and argv[0] not in ("-h", "--help")):
         argv = ["simulate", *argv]
     args = parser.parse_args(argv)
+    # Figures are written to files, never shown: a non-interactive backend for every command
+    # (set here, not at library import, so a notebook keeps its own backend).
+    import matplotlib
+
+    matplotlib.use("Agg")
     handlers = {
         "simulate": _simulate,
         "check": _check,

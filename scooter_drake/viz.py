@@ -4,13 +4,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
+import matplotlib.pyplot as plt
+import pandas as pd
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import pandas as pd  # noqa: E402
-
-from scooter_drake.io import atomic_write  # noqa: E402
+from scooter_drake.io import atomic_write
 
 
 def plot_maneuver(frame: pd.DataFrame, *, t_brake_s: float | None = None, title: str = ""):

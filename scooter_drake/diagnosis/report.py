@@ -13,7 +13,8 @@ Steps (each in its own module):
 4. the augmented model (the best significant candidate added to the model, loadable by
    ``simulate``/``tune``/``validate``) and the error before and after: the paper's Eq. 4-9
    totals, Pearson R and RMS per signal and level, on fitting and held-out runs; residual
-   figures before and after; one markdown report.
+   figures before and after; one markdown report
+   (:mod:`scooter_drake.diagnosis.report_writer`).
 """
 
 import copy
@@ -21,15 +22,10 @@ import dataclasses
 import time
 from pathlib import Path
 
-import matplotlib
+import pandas as pd
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
-
-from scooter_drake.config import SimulationConfig, dump_config  # noqa: E402
-from scooter_drake.diagnosis.attribution import (  # noqa: E402
+from scooter_drake.config import SimulationConfig
+from scooter_drake.diagnosis.attribution import (
     DEFAULT_SIGNALS,
     EffectModel,
     NoiseFloor,
@@ -39,14 +35,14 @@ from scooter_drake.diagnosis.attribution import (  # noqa: E402
     rank_candidates,
     refine_onsets,
 )
-from scooter_drake.effects import default_candidates  # noqa: E402
-from scooter_drake.evaluation.prepared import prepare_run  # noqa: E402
-from scooter_drake.evaluation.validation import compare, simulate_levels  # noqa: E402
-from scooter_drake.io import atomic_write, write_frame  # noqa: E402
-from scooter_drake.parameters import ParameterSet  # noqa: E402
-from scooter_drake.runs import read_dataset  # noqa: E402
-from scooter_drake.schema import level_name  # noqa: E402
-from scooter_drake.viz import save_figure  # noqa: E402
+from scooter_drake.diagnosis.report_writer import error_table as error_table  # re-exported
+from scooter_drake.diagnosis.report_writer import write_report
+from scooter_drake.effects import default_candidates
+from scooter_drake.evaluation.prepared import prepare_run
+from scooter_drake.evaluation.validation import compare, simulate_levels
+from scooter_drake.parameters import ParameterSet
+from scooter_drake.runs import read_dataset
+from scooter_drake.schema import level_name
 
 COST_SIGNALS = (
     "ax_deck_mps2",
@@ -84,8 +80,9 @@ def _split(runs, fit_levels):
 
 def _residual_analysis(config, runs, signals):
     """Residual structure per signal, pooled braking-phase laws, per-run sparse regressions."""
+    from scooter_drake.diagnosis import laws as L
+    from scooter_drake.diagnosis import residual_regression as RR
     from scooter_drake.diagnosis import residuals as R
-    from scooter_drake.diagnosis import sindy as S
     from scooter_drake.diagram import MakeScooterDiagram
 
     plant = MakeScooterDiagram(config).plant
@@ -103,7 +100,7 @@ def _residual_analysis(config, runs, signals):
             continue
         try:
             laws.append(
-                S.braking_residual_law(
+                L.best_subset_residual_law(
                     runs, frames, t_b_sim, signal, scale=scale, target=target, unit=unit
                 )
             )
@@ -114,15 +111,15 @@ def _residual_analysis(config, runs, signals):
         sim = frames[run.braking_level]
         try:
             table = R.residual_report(run, sim, signals, t_b_sim)
-        except (AttributeError, ValueError):
+        except ValueError:
             continue
         table.insert(0, "run_id", run.run_id)
         rows.append(table)
         try:
-            terms = S.describe_residuals(run, sim, t_b_sim, total_mass_kg=total_mass)
+            terms = RR.describe_residuals(run, sim, t_b_sim, total_mass_kg=total_mass)
             terms.insert(0, "run_id", run.run_id)
             sparse.append(terms)
-        except (AttributeError, ValueError):
+        except ValueError:
             pass
     summary = pd.concat(rows, ignore_index=True) if rows else None
     sparse_terms = pd.concat(sparse, ignore_index=True) if sparse else None
@@ -145,6 +142,138 @@ def _with_values(config: SimulationConfig, result) -> SimulationConfig:
         effect, parameter = name.split(".", 1)
         out.effects.setdefault(effect, {})[parameter] = float(value)
     return out
+
+
+@dataclasses.dataclass
+class _Campaign:
+    """The runs a diagnosis fits and scores on, prepared once (see :func:`_prepare_campaign`)."""
+
+    raw: list  # the runs as read
+    runs: list  # prepared on the signals, unfiltered, onsets as read or detected
+    fit: list  # the fitting runs (onsets refined on the base model when detected)
+    held: list  # the held-out runs (same)
+    signals: list  # the requested signals every run has
+    noise: NoiseFloor
+    measured_onsets: bool
+    speed_factor: dict | None  # run_id -> measured / model cruise speed (match_speeds)
+
+
+def _prepare_campaign(dataset, model, signals, fit_levels, onset, match_speeds) -> _Campaign:
+    """Read and prepare the runs, split them, align detected onsets, match cruise speeds."""
+    raw = read_dataset(dataset)
+    measured_onsets = _onsets_measured(raw, onset)
+    present = [s for s in signals if all(s in r.data for r in raw)]
+    runs = [
+        prepare_run(r, present, body_cutoff_hz=None, onset_from_metadata=measured_onsets)
+        for r in raw
+    ]
+    fit, held = _split(runs, set(fit_levels))
+    noise = NoiseFloor.from_runs(runs, present)
+    if not measured_onsets:  # detected onsets: align them once on the base model
+        aligner = EffectModel(model, (), None, tuple(fit), noise, tuple(present))
+        fit = list(refine_onsets(aligner, fit))
+        held = list(refine_onsets(aligner, held)) if held else held
+    speed_factor = None
+    if match_speeds:
+        matcher = EffectModel(model, (), None, tuple(fit), noise, tuple(present))
+        matcher.match_speeds(runs)
+        speed_factor = dict(matcher._speed_factor)
+    return _Campaign(raw, runs, fit, held, present, noise, measured_onsets, speed_factor)
+
+
+@dataclasses.dataclass
+class _Selection:
+    """What the forward selection and its final check found."""
+
+    tables: list  # one ranked table per forward step
+    chosen: list  # the effects chosen, in the order found (after the final check: those kept)
+    augmented: SimulationConfig  # the model with them
+    scores: tuple  # the base model's (fit, held-out) scores
+    joint: object = None  # CandidateResult of the chosen effects' parameters (None: nothing)
+    deletion: pd.DataFrame | None = None
+    entered: tuple = ()  # the effects the forward steps let in
+
+
+def _forward_selection(
+    model, campaign: _Campaign, candidates, *, max_effects, workers, max_evaluations, progress
+) -> tuple[_Selection, dict]:
+    """Add the best significant candidate, rank the rest on top of it, up to ``max_effects``.
+
+    Returns the selection (before its final check) and the fitted result of each effect added.
+    """
+    remaining = list(candidates or default_candidates())
+    tables, chosen = [], []
+    augmented = copy.deepcopy(model)
+    scores, results_of = None, {}
+    while remaining and len(chosen) < max_effects:
+        table, round_scores, results = rank_candidates(
+            augmented,
+            campaign.fit,
+            campaign.held,
+            candidates=remaining,
+            signals=campaign.signals,
+            noise=campaign.noise,
+            workers=workers,
+            max_evaluations=max_evaluations,
+            progress=progress,
+            refine=False,
+            speed_factor=campaign.speed_factor,
+        )
+        scores = scores or round_scores  # the base model's scores (first round)
+        tables.append(table)
+        entering = table[table.enters]
+        if not len(entering):
+            break
+        name = entering.iloc[0]["effect"]
+        chosen.append(name)
+        remaining.remove(name)
+        results_of[name] = results[name]
+        augmented = _with_values(augmented, results[name])
+    return _Selection(tables, chosen, augmented, scores), results_of
+
+
+def _final_check(model, selection: _Selection, results_of, campaign: _Campaign, max_evaluations):
+    """Refit the chosen effects together, keep those the deletion test keeps, refit those.
+
+    Updates ``selection`` in place (nothing to do when no effect was chosen).
+    """
+    chosen = selection.chosen
+    if not chosen:
+        return
+    if len(chosen) > 1:
+        joint = _joint_refit(model, chosen, selection.augmented, campaign, max_evaluations)
+    else:
+        joint = results_of[chosen[0]]
+    c = campaign
+    deletion = deletion_tests(
+        model, joint, c.fit, c.held, c.noise, c.signals, selection.scores, c.speed_factor
+    )
+    kept = [n for n in chosen if deletion.set_index("effect").loc[n, "significant"]]
+    if kept and kept != chosen:  # refit what stays
+        joint = _joint_refit(model, kept, selection.augmented, campaign, max_evaluations)
+    selection.joint, selection.deletion, selection.entered = joint, deletion, tuple(chosen)
+    selection.chosen = kept
+    selection.augmented = _with_values(model, joint) if kept else copy.deepcopy(model)
+
+
+def _before_after(model, selection: _Selection, campaign: _Campaign):
+    """The paper's comparison of the base and the augmented model on the filtered runs.
+
+    Returns (filtered runs, compared signals, base model's tables, augmented model's tables);
+    without a chosen effect the augmented model's tables are the base model's.
+    """
+    cost_signals = [s for s in COST_SIGNALS if s in campaign.signals]
+    paper_runs = [  # filtered, as the paper compares
+        prepare_run(r, cost_signals, onset_from_metadata=campaign.measured_onsets)
+        for r in campaign.raw
+    ]
+    before = compare(model, paper_runs, signals=cost_signals)
+    after = (
+        compare(selection.augmented, paper_runs, signals=cost_signals)
+        if selection.chosen
+        else before
+    )
+    return paper_runs, cost_signals, before, after
 
 
 def diagnose(
@@ -181,77 +310,25 @@ def diagnose(
         raise FileExistsError(f"{out_dir / 'report.md'} exists: choose another folder")
     if max_effects < 1:
         raise ValueError(f"max_effects = {max_effects}: must be >= 1")
-    raw = read_dataset(dataset)
-    measured_onsets = _onsets_measured(raw, onset)
-    present = [s for s in signals if all(s in r.data for r in raw)]
-    runs = [
-        prepare_run(r, present, body_cutoff_hz=None, onset_from_metadata=measured_onsets)
-        for r in raw
-    ]
-    fit, held = _split(runs, set(fit_levels))
-    noise = NoiseFloor.from_runs(runs, present)
-    if not measured_onsets:  # detected onsets: align them once on the base model
-        aligner = EffectModel(model, (), None, tuple(fit), noise, tuple(present))
-        fit = list(refine_onsets(aligner, fit))
-        held = list(refine_onsets(aligner, held)) if held else held
-    speed_factor = None
-    if match_speeds:
-        matcher = EffectModel(model, (), None, tuple(fit), noise, tuple(present))
-        matcher.match_speeds(runs)
-        speed_factor = dict(matcher._speed_factor)
-    remaining = list(candidates or default_candidates())
-    tables, chosen = [], []
-    augmented = copy.deepcopy(model)
-    scores, results_of = None, {}
-    while remaining and len(chosen) < max_effects:
-        table, round_scores, results = rank_candidates(
-            augmented,
-            fit,
-            held,
-            candidates=remaining,
-            signals=present,
-            noise=noise,
-            workers=workers,
-            max_evaluations=max_evaluations,
-            progress=progress,
-            refine=False,
-            speed_factor=speed_factor,
-        )
-        scores = scores or round_scores  # the base model's scores (first round)
-        tables.append(table)
-        entering = table[table.enters]
-        if not len(entering):
-            break
-        name = entering.iloc[0]["effect"]
-        chosen.append(name)
-        remaining.remove(name)
-        results_of[name] = results[name]
-        augmented = _with_values(augmented, results[name])
-    joint, deletion, entered = None, None, ()
-    if chosen:
-        if len(chosen) > 1:
-            joint = _joint_refit(model, chosen, augmented, fit, held, noise, present,
-                                 max_evaluations, speed_factor)  # fmt: skip
-        else:
-            joint = results_of[chosen[0]]
-        deletion = deletion_tests(model, joint, fit, held, noise, present, scores, speed_factor)
-        entered = tuple(chosen)
-        kept = [n for n in chosen if deletion.set_index("effect").loc[n, "significant"]]
-        if kept and kept != chosen:  # refit what stays
-            joint = _joint_refit(model, kept, augmented, fit, held, noise, present,
-                                 max_evaluations, speed_factor)  # fmt: skip
-        chosen = kept
-        augmented = _with_values(model, joint) if chosen else copy.deepcopy(model)
-    base_fit, base_held = scores
-    cost_signals = [s for s in COST_SIGNALS if s in present]
-    paper_runs = [  # filtered, as the paper compares
-        prepare_run(r, cost_signals, onset_from_metadata=measured_onsets) for r in raw
-    ]
-    before = compare(model, paper_runs, signals=cost_signals)
-    after = compare(augmented, paper_runs, signals=cost_signals) if chosen else before
-    residual_summary, sparse_terms, laws = _residual_analysis(model, runs, present)
+    campaign = _prepare_campaign(dataset, model, signals, fit_levels, onset, match_speeds)
+    selection, results_of = _forward_selection(
+        model,
+        campaign,
+        candidates,
+        max_effects=max_effects,
+        workers=workers,
+        max_evaluations=max_evaluations,
+        progress=progress,
+    )
+    _final_check(model, selection, results_of, campaign, max_evaluations)
+    chosen, augmented = selection.chosen, selection.augmented
+    base_fit, base_held = selection.scores
+    paper_runs, cost_signals, before, after = _before_after(model, selection, campaign)
+    residual_summary, sparse_terms, laws = _residual_analysis(
+        model, campaign.runs, campaign.signals
+    )
     diagnosis = Diagnosis(
-        table=tables[0],
+        table=selection.tables[0],
         chosen=tuple(chosen),
         augmented=augmented,
         before=before,
@@ -259,194 +336,27 @@ def diagnose(
         residual_summary=residual_summary,
         sparse_terms=sparse_terms,
         wall_time_s=time.perf_counter() - start,
-        tables=tables,
-        joint=joint if len(chosen) > 1 else None,
-        deletion=deletion,
-        entered=entered,
-        onsets="measured (metadata t_brake_s)" if measured_onsets else "detected and refined",
+        tables=selection.tables,
+        joint=selection.joint if len(chosen) > 1 else None,
+        deletion=selection.deletion,
+        entered=selection.entered,
+        onsets=(
+            "measured (metadata t_brake_s)" if campaign.measured_onsets else "detected and refined"
+        ),
         laws=laws,
     )
-    _write(diagnosis, out_dir, fit, held, base_fit, base_held, paper_runs, cost_signals)
+    fit, held = campaign.fit, campaign.held
+    write_report(diagnosis, out_dir, fit, held, base_fit, base_held, paper_runs, cost_signals)
     return diagnosis
 
 
-def _joint_refit(model, chosen, augmented, fit, held, noise, signals, max_evaluations,
-                 speed_factor=None):  # fmt: skip
+def _joint_refit(model, chosen, augmented, campaign: _Campaign, max_evaluations):
     """Refit the chosen effects' parameters together, from the values of the forward steps."""
     start = {f"{name}.{k}": v for name in chosen for k, v in augmented.effects[name].items()}
     parameters = ParameterSet(
         [dataclasses.replace(p, initial=float(start[p.name])) for p in effect_parameters(chosen)]
     )
-    joint = EffectModel(model, tuple(chosen), parameters, tuple(fit), noise, tuple(signals))
-    joint._speed_factor = dict(speed_factor or {})
-    return fit_candidate(joint, tuple(held), max_evaluations=max_evaluations * len(chosen))
-
-
-def error_table(before: dict, after: dict, fit_levels) -> pd.DataFrame:
-    """Before/after per level: Eq. 4-9 total, mean Pearson R, RMS per signal."""
-    rows = []
-    for label, tables in (("before", before), ("after", after)):
-        totals = tables["totals"].set_index("level")["total_eps"]
-        agreement = tables["agreement_by_level"]
-        for level, total in totals.items():
-            level_rows = agreement[agreement.level == level]
-            row = {
-                "model": label,
-                "level": level,
-                "runs": "fit" if level in fit_levels else "held-out",
-                "Eq. 4-9 total": total,
-                "mean Pearson R": level_rows.pearson_r.mean(),
-            }
-            for r in level_rows.itertuples():
-                row[f"RMS {r.signal}"] = r.rms_error
-            rows.append(row)
-    return pd.DataFrame(rows)
-
-
-def _plot_residuals(frames_before, frames_after, runs, t_b_sim, signals, path):
-    fig, axes = plt.subplots(len(signals), 1, figsize=(8, 1.9 * len(signals)), sharex=True)
-    axes = np.atleast_1d(axes)
-    run = runs[0]
-    t = run.data.time_s - run.t_brake_s
-    for axis, signal in zip(axes, signals, strict=True):
-        for frames, label, style in ((frames_before, "before", "-"), (frames_after, "after", "--")):
-            frame = frames[run.braking_level]
-            sim = np.interp(t, frame.time_s - t_b_sim, frame[signal])
-            window = (t > -0.5) & (t < 2.0)
-            axis.plot(
-                t[window], (run.data[signal] - sim)[window], style, linewidth=0.8, label=label
-            )
-        axis.set_ylabel(f"residual\n{signal}", fontsize=7)
-        axis.grid(True, alpha=0.3)
-    axes[0].legend(fontsize=8)
-    axes[0].set_title(f"residual measured - simulated, run {run.run_id}")
-    axes[-1].set_xlabel("time from braking onset [s]")
-    fig.tight_layout()
-    save_figure(fig, path)
-
-
-def _write(d: Diagnosis, out_dir, fit, held, base_fit, base_held, paper_runs, cost_signals):
-    out_dir.mkdir(parents=True, exist_ok=True)
-    write_frame(d.table.reset_index(), out_dir / "candidates.csv")
-    fit_levels = {level_name(r.braking_level) for r in fit}
-    errors = error_table(d.before, d.after, fit_levels)
-    write_frame(errors, out_dir / "errors_before_after.csv")
-    if d.residual_summary is not None:
-        write_frame(d.residual_summary, out_dir / "residual_structure.csv")
-    if d.sparse_terms is not None:
-        write_frame(d.sparse_terms, out_dir / "sparse_regression.csv")
-    if d.laws:
-        law_rows = [
-            {
-                "target": law.target,
-                "unit": law.unit,
-                "terms": " + ".join(law.terms),
-                "coefficients": "; ".join(f"{k} = {v:.6g}" for k, v in law.coef.items()),
-                "delta_bic": law.delta_bic,
-                "significant": law.significant,
-                "loro_rmse": law.loro_rmse,
-                "residual_rms": law.empty_rmse,
-                "samples": law.n,
-                "window": law.window,
-            }
-            for law in d.laws
-        ]
-        write_frame(pd.DataFrame(law_rows), out_dir / "residual_laws.csv")
-    with atomic_write(out_dir / "augmented.yaml") as handle:
-        handle.write(
-            "# Augmented model from scooter-drake diagnose: effect(s) "
-            f"{' + '.join(d.chosen) or 'none'}\n" + dump_config(d.augmented)
-        )
-    t_b = d.augmented.maneuver.t_brake_s
-    _plot_residuals(
-        d.before["simulated"], d.after["simulated"], paper_runs, t_b, cost_signals,
-        out_dir / "residuals_before_after.png",
-    )  # fmt: skip
-    lines = [
-        "# Diagnosis: what is the model missing?",
-        "",
-        f"{len(fit)} fitting run(s) ({', '.join(sorted(fit_levels))}), {len(held)} held-out; "
-        f"wall time {d.wall_time_s:.0f} s.",
-        "",
-        f"Base model on the fitting runs: RSS_w/N = {base_fit.rss_w / base_fit.n:.3f} "
-        "(1 = residual at the sensor noise level)"
-        + (f", held-out {base_held.rss_w / base_held.n:.3f}" if base_held else "")
-        + ".",
-        "",
-        f"Braking onsets: {d.onsets}.",
-        "",
-        "## Candidates (fitted with the rider gains held at the model's values)",
-        "",
-        "Significant: delta BIC < -10 on the fitting runs and held-out delta (log-likelihood "
-        "ratio on the held-out runs, parameters frozen) < -2.",
-        "",
-    ]
-    entered = d.entered or d.chosen
-    for step, table in enumerate(d.tables or [d.table], start=1):
-        on_top = " + ".join(entered[: step - 1]) or "the model"
-        lines += [
-            f"### Step {step}: candidates on top of {on_top}",
-            "",
-            _markdown(table.reset_index()),
-            "",
-        ]
-    if d.joint is not None:
-        values = ", ".join(
-            f"{n} = {v:.4g} +/- {e:.2g} {u}"
-            for n, v, e, u in zip(d.joint.names, d.joint.x, d.joint.uncertainty, d.joint.units,
-                                  strict=True)
-        )  # fmt: skip
-        lines += [f"Joint refit of {' + '.join(d.chosen)}: {values}.", ""]
-    if d.deletion is not None:
-        lines += [
-            "### Final check: does each entered effect stay?",
-            "",
-            "The final model against itself without the effect (an effect enters a step when "
-            "it is significant, or when it lowers the BIC and explains at least half of the "
-            "residual; it stays only if significant here).",
-            "",
-            _markdown(d.deletion),
-            "",
-        ]
-    lines += [
-        f"**Chosen: {' + '.join(d.chosen)}**"
-        if d.chosen
-        else "**No candidate is significant**: "
-        "nothing the library holds is missing at this noise level.",
-        "",
-        "## Error before and after (paper Eq. 4-9 totals, Pearson R, RMS)",
-        "",
-        _markdown(errors),
-        "",
-        "Augmented model: `augmented.yaml` (loadable by `simulate --config`, `tune --model`, "
-        "`validate --model`). Residual figure: `residuals_before_after.png`.",
-        "",
-    ]
-    if d.laws:
-        lines += [
-            "## Data-driven path: what law does each residual follow?",
-            "",
-            "For effects outside the library: each residual of the base model over the braking "
-            "phase, all runs pooled, regressed on every subset of up to three physical terms; "
-            "the sparsest subset within one standard error of the best leave-one-run-out "
-            "prediction is reported, significant when its BIC (effective sample size) is more "
-            "than 10 below that of no term. "
-            "Per-run sparse regressions (STLSQ) of the whole records: `sparse_regression.csv`.",
-            "",
-        ]
-        lines += [f"- {law.describe()}" for law in d.laws]
-        lines.append("")
-    with atomic_write(out_dir / "report.md") as handle:
-        handle.write("\n".join(lines))
-
-
-def _markdown(table: pd.DataFrame) -> str:
-    def cell(v):
-        if isinstance(v, float | np.floating):
-            return f"{v:.3g}"
-        return str(v)
-
-    lines = ["| " + " | ".join(map(str, table.columns)) + " |", "|---" * len(table.columns) + "|"]
-    for row in table.itertuples(index=False):
-        lines.append("| " + " | ".join(cell(v) for v in row) + " |")
-    return "\n".join(lines)
+    c = campaign
+    joint = EffectModel(model, tuple(chosen), parameters, tuple(c.fit), c.noise, tuple(c.signals))
+    joint._speed_factor = dict(c.speed_factor or {})
+    return fit_candidate(joint, tuple(c.held), max_evaluations=max_evaluations * len(chosen))

@@ -17,25 +17,22 @@ paper's bars), ``agreement.csv`` (R and RMS per run and signal), ``agreement_by_
 import dataclasses
 from pathlib import Path
 
-import matplotlib
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
-
-from scooter_drake.config import SimulationConfig  # noqa: E402
-from scooter_drake.evaluation.cost import (  # noqa: E402
+from scooter_drake.config import SimulationConfig
+from scooter_drake.evaluation.cost import (
     DEFAULT_CORRELATION_WINDOW_S,
     DEFAULT_SIGNALS,
     DEFAULT_WINDOW_S,
     agreement_table,
     cost,
 )
-from scooter_drake.evaluation.prepared import PreparedRun, with_braking_level  # noqa: E402
-from scooter_drake.io import atomic_write, write_frame  # noqa: E402
-from scooter_drake.schema import level_name  # noqa: E402
-from scooter_drake.viz import save_figure  # noqa: E402
+from scooter_drake.evaluation.prepared import PreparedRun, with_braking_level
+from scooter_drake.io import atomic_write, write_frame
+from scooter_drake.schema import level_name
+from scooter_drake.viz import save_figure
 
 LABELS = {
     "ax_deck_mps2": "deck a$_x$ [m/s$^2$]",

@@ -1,0 +1,239 @@
+"""The report folder of ``scooter-drake diagnose``: tables, augmented model, figure, markdown.
+
+:func:`write_report` writes, for a :class:`scooter_drake.diagnosis.report.Diagnosis`:
+``candidates.csv``, ``errors_before_after.csv`` (:func:`error_table`),
+``residual_structure.csv``, ``sparse_regression.csv``, ``residual_laws.csv`` (when the analysis
+gave them), ``augmented.yaml`` (loadable by ``simulate``/``tune``/``validate``),
+``residuals_before_after.png`` and ``report.md``.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+
+from scooter_drake.config import dump_config
+from scooter_drake.io import atomic_write, write_frame
+from scooter_drake.schema import level_name
+from scooter_drake.viz import save_figure
+
+if TYPE_CHECKING:
+    from scooter_drake.diagnosis.report import Diagnosis
+
+
+def error_table(before: dict, after: dict, fit_levels) -> pd.DataFrame:
+    """Before/after per level: Eq. 4-9 total, mean Pearson R, RMS per signal."""
+    rows = []
+    for label, tables in (("before", before), ("after", after)):
+        totals = tables["totals"].set_index("level")["total_eps"]
+        agreement = tables["agreement_by_level"]
+        for level, total in totals.items():
+            level_rows = agreement[agreement.level == level]
+            row = {
+                "model": label,
+                "level": level,
+                "runs": "fit" if level in fit_levels else "held-out",
+                "Eq. 4-9 total": total,
+                "mean Pearson R": level_rows.pearson_r.mean(),
+            }
+            for r in level_rows.itertuples():
+                row[f"RMS {r.signal}"] = r.rms_error
+            rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def _plot_residuals(frames_before, frames_after, runs, t_b_sim, signals, path):
+    fig, axes = plt.subplots(len(signals), 1, figsize=(8, 1.9 * len(signals)), sharex=True)
+    axes = np.atleast_1d(axes)
+    run = runs[0]
+    t = run.data.time_s - run.t_brake_s
+    for axis, signal in zip(axes, signals, strict=True):
+        for frames, label, style in ((frames_before, "before", "-"), (frames_after, "after", "--")):
+            frame = frames[run.braking_level]
+            sim = np.interp(t, frame.time_s - t_b_sim, frame[signal])
+            window = (t > -0.5) & (t < 2.0)
+            axis.plot(
+                t[window], (run.data[signal] - sim)[window], style, linewidth=0.8, label=label
+            )
+        axis.set_ylabel(f"residual\n{signal}", fontsize=7)
+        axis.grid(True, alpha=0.3)
+    axes[0].legend(fontsize=8)
+    axes[0].set_title(f"residual measured - simulated, run {run.run_id}")
+    axes[-1].set_xlabel("time from braking onset [s]")
+    fig.tight_layout()
+    save_figure(fig, path)
+
+
+def write_report(
+    d: Diagnosis, out_dir, fit, held, base_fit, base_held, paper_runs, cost_signals
+) -> None:
+    """Write the report folder of ``d`` to ``out_dir`` (created if needed).
+
+    ``fit``/``held``: the fitting and held-out runs; ``base_fit``/``base_held``: the base
+    model's scores on them; ``paper_runs``/``cost_signals``: the filtered runs and signals of
+    the before/after comparison (the residual figure shows the first run).
+    """
+    out_dir.mkdir(parents=True, exist_ok=True)
+    fit_levels = {level_name(r.braking_level) for r in fit}
+    errors = error_table(d.before, d.after, fit_levels)
+    _write_tables(d, out_dir, errors)
+    with atomic_write(out_dir / "augmented.yaml") as handle:
+        handle.write(
+            "# Augmented model from scooter-drake diagnose: effect(s) "
+            f"{' + '.join(d.chosen) or 'none'}\n" + dump_config(d.augmented)
+        )
+    t_b = d.augmented.maneuver.t_brake_s
+    _plot_residuals(
+        d.before["simulated"], d.after["simulated"], paper_runs, t_b, cost_signals,
+        out_dir / "residuals_before_after.png",
+    )  # fmt: skip
+    lines = [
+        *_summary_lines(d, fit, held, fit_levels, base_fit, base_held),
+        *_candidate_lines(d),
+        *_conclusion_lines(d, errors),
+        *_law_lines(d),
+    ]
+    with atomic_write(out_dir / "report.md") as handle:
+        handle.write("\n".join(lines))
+
+
+def _write_tables(d: Diagnosis, out_dir, errors: pd.DataFrame) -> None:
+    """The CSV tables: candidates, errors before/after and what the residual analysis gave."""
+    write_frame(d.table.reset_index(), out_dir / "candidates.csv")
+    write_frame(errors, out_dir / "errors_before_after.csv")
+    if d.residual_summary is not None:
+        write_frame(d.residual_summary, out_dir / "residual_structure.csv")
+    if d.sparse_terms is not None:
+        write_frame(d.sparse_terms, out_dir / "sparse_regression.csv")
+    if d.laws:
+        write_frame(_law_table(d.laws), out_dir / "residual_laws.csv")
+
+
+def _law_table(laws) -> pd.DataFrame:
+    """One row per pooled residual law (:class:`scooter_drake.diagnosis.sindy.ResidualLaw`)."""
+    return pd.DataFrame(
+        [
+            {
+                "target": law.target,
+                "unit": law.unit,
+                "terms": " + ".join(law.terms),
+                "coefficients": "; ".join(f"{k} = {v:.6g}" for k, v in law.coef.items()),
+                "delta_bic": law.delta_bic,
+                "significant": law.significant,
+                "loro_rmse": law.loro_rmse,
+                "residual_rms": law.empty_rmse,
+                "samples": law.n,
+                "window": law.window,
+            }
+            for law in laws
+        ]
+    )
+
+
+def _summary_lines(d: Diagnosis, fit, held, fit_levels, base_fit, base_held) -> list[str]:
+    """Title, runs, wall time, the base model's weighted residual and the onsets."""
+    return [
+        "# Diagnosis: what is the model missing?",
+        "",
+        f"{len(fit)} fitting run(s) ({', '.join(sorted(fit_levels))}), {len(held)} held-out; "
+        f"wall time {d.wall_time_s:.0f} s.",
+        "",
+        f"Base model on the fitting runs: RSS_w/N = {base_fit.rss_w / base_fit.n:.3f} "
+        "(1 = residual at the sensor noise level)"
+        + (f", held-out {base_held.rss_w / base_held.n:.3f}" if base_held else "")
+        + ".",
+        "",
+        f"Braking onsets: {d.onsets}.",
+        "",
+    ]
+
+
+def _candidate_lines(d: Diagnosis) -> list[str]:
+    """The ranked candidates of every forward step, the joint refit and the deletion check."""
+    lines = [
+        "## Candidates (fitted with the rider gains held at the model's values)",
+        "",
+        "Significant: delta BIC < -10 on the fitting runs and held-out delta (log-likelihood "
+        "ratio on the held-out runs, parameters frozen) < -2.",
+        "",
+    ]
+    entered = d.entered or d.chosen
+    for step, table in enumerate(d.tables or [d.table], start=1):
+        on_top = " + ".join(entered[: step - 1]) or "the model"
+        lines += [
+            f"### Step {step}: candidates on top of {on_top}",
+            "",
+            _markdown(table.reset_index()),
+            "",
+        ]
+    if d.joint is not None:
+        values = ", ".join(
+            f"{n} = {v:.4g} +/- {e:.2g} {u}"
+            for n, v, e, u in zip(d.joint.names, d.joint.x, d.joint.uncertainty, d.joint.units,
+                                  strict=True)
+        )  # fmt: skip
+        lines += [f"Joint refit of {' + '.join(d.chosen)}: {values}.", ""]
+    if d.deletion is not None:
+        lines += [
+            "### Final check: does each entered effect stay?",
+            "",
+            "The final model against itself without the effect (an effect enters a step when "
+            "it is significant, or when it lowers the BIC and explains at least half of the "
+            "residual; it stays only if significant here).",
+            "",
+            _markdown(d.deletion),
+            "",
+        ]
+    return lines
+
+
+def _conclusion_lines(d: Diagnosis, errors: pd.DataFrame) -> list[str]:
+    """The effects chosen, the error table before and after, where the outputs are."""
+    return [
+        f"**Chosen: {' + '.join(d.chosen)}**"
+        if d.chosen
+        else "**No candidate is significant**: "
+        "nothing the library holds is missing at this noise level.",
+        "",
+        "## Error before and after (paper Eq. 4-9 totals, Pearson R, RMS)",
+        "",
+        _markdown(errors),
+        "",
+        "Augmented model: `augmented.yaml` (loadable by `simulate --config`, `tune --model`, "
+        "`validate --model`). Residual figure: `residuals_before_after.png`.",
+        "",
+    ]
+
+
+def _law_lines(d: Diagnosis) -> list[str]:
+    """The data-driven path: the pooled law of each residual (none without laws)."""
+    if not d.laws:
+        return []
+    return [
+        "## Data-driven path: what law does each residual follow?",
+        "",
+        "For effects outside the library: each residual of the base model over the braking "
+        "phase, all runs pooled, regressed on every subset of up to three physical terms; "
+        "the sparsest subset within one standard error of the best leave-one-run-out "
+        "prediction is reported, significant when its BIC (effective sample size) is more "
+        "than 10 below that of no term. "
+        "Per-run sparse regressions (STLSQ) of the whole records: `sparse_regression.csv`.",
+        "",
+        *(f"- {law.describe()}" for law in d.laws),
+        "",
+    ]
+
+
+def _markdown(table: pd.DataFrame) -> str:
+    def cell(v):
+        if isinstance(v, float | np.floating):
+            return f"{v:.3g}"
+        return str(v)
+
+    lines = ["| " + " | ".join(map(str, table.columns)) + " |", "|---" * len(table.columns) + "|"]
+    for row in table.itertuples(index=False):
+        lines.append("| " + " | ".join(cell(v) for v in row) + " |")
+    return "\n".join(lines)
