@@ -178,7 +178,7 @@ class EffectModel:
     settle_s: float = 3.0
 
     def __post_init__(self):
-        self._speed_factor = {}  # run_id -> measured / model cruise wheel speed
+        self.speed_factor: dict = {}  # run_id -> measured / model cruise wheel speed (match_speeds)
         # after-onset effects restart just before the residual window (the restarted run's
         # first logged sample is not a settled measurement, and the window must be simulated);
         # the others from the base cruise settle_s before the onset, to re-settle with the effect
@@ -219,7 +219,7 @@ class EffectModel:
         which is not a missing effect, out of the residual.
         """
         return tuple(
-            Case(run.run_id, run.braking_level, self._speed_factor.get(run.run_id, 1.0))
+            Case(run.run_id, run.braking_level, self.speed_factor.get(run.run_id, 1.0))
             for run in runs
         )
 
@@ -235,7 +235,7 @@ class EffectModel:
         for run in runs:
             before = run.data[run.data.time_s < run.t_brake_s - 0.05]
             measured = before["omega_front_radps"].iloc[-100:].mean()
-            self._speed_factor[run.run_id] = float(measured / model_speed)
+            self.speed_factor[run.run_id] = float(measured / model_speed)
 
     def share_cruise_states(self, other: "EffectModel") -> "EffectModel":
         """Use ``other``'s cruise states (they depend on the run's cruise and the lead only)."""
@@ -411,7 +411,7 @@ def rank_candidates(
     candidates = list(candidates or default_candidates())
     base_model = EffectModel(base, (), None, fit_runs, noise, signals)
     if speed_factor is not None:  # measured once by the caller (EffectModel.match_speeds)
-        base_model._speed_factor = dict(speed_factor)
+        base_model.speed_factor = dict(speed_factor)
     elif match_speeds:
         base_model.match_speeds(all_runs)
     if refine:  # detected onsets: align them on the base model (see the module docstring)
@@ -424,7 +424,7 @@ def rank_candidates(
     models = []
     for name in candidates:
         model = EffectModel(base, (name,), effect_parameters([name]), fit_runs, noise, signals)
-        model._speed_factor = dict(base_model._speed_factor)
+        model.speed_factor = dict(base_model.speed_factor)
         models.append(model.share_cruise_states(base_model).prepare(all_runs))
     if progress:
         print(f"cruise states ready for {len(models)} candidates", flush=True)
@@ -511,7 +511,7 @@ def deletion_tests(
             keep = [i for i, p in enumerate(joint.names) if not p.startswith(name + ".")]
             model = EffectModel(base, tuple(others), effect_parameters(others), fit_runs,
                                 noise, tuple(signals))  # fmt: skip
-            model._speed_factor = dict(speed_factor or {})
+            model.speed_factor = dict(speed_factor or {})
             x = joint.x[keep]
             without_fit = model.score_at(x)
             without_held = model.score_at(x, held_out_runs) if held_out_runs else None

@@ -177,7 +177,7 @@ def _prepare_campaign(dataset, model, signals, fit_levels, onset, match_speeds) 
     if match_speeds:
         matcher = EffectModel(model, (), None, tuple(fit), noise, tuple(present))
         matcher.match_speeds(runs)
-        speed_factor = dict(matcher._speed_factor)
+        speed_factor = dict(matcher.speed_factor)
     return _Campaign(raw, runs, fit, held, present, noise, measured_onsets, speed_factor)
 
 
@@ -358,5 +358,5 @@ def _joint_refit(model, chosen, augmented, campaign: _Campaign, max_evaluations)
     )
     c = campaign
     joint = EffectModel(model, tuple(chosen), parameters, tuple(c.fit), c.noise, tuple(c.signals))
-    joint._speed_factor = dict(c.speed_factor or {})
+    joint.speed_factor = dict(c.speed_factor or {})
     return fit_candidate(joint, tuple(c.held), max_evaluations=max_evaluations * len(chosen))
