@@ -19,9 +19,9 @@ import pandas as pd
 
 from scooter_drake import modes
 from scooter_drake.config import SimulationConfig
+from scooter_drake.schema import BRAKING_LEVELS
 from scooter_drake.simulate import cruise_state, simulate_from
 
-LEVELS = {"heavy": 1.0, "medium": 0.5, "light": 0.2}
 WINDOW_S = (0.3, 2.0)
 
 
@@ -43,7 +43,7 @@ def rider_report(rider: str) -> tuple[pd.DataFrame, pd.DataFrame]:
         reference, reference_name = sway, "sway mode"
     rows = []
     t_b = config.maneuver.t_brake_s
-    for name, level in LEVELS.items():
+    for name, level in BRAKING_LEVELS.items():
         braking = dataclasses.replace(config.maneuver, braking_level=level)
         frame = simulate_from(
             dataclasses.replace(config, maneuver=braking), saved, end_time_s=t_b + WINDOW_S[1]

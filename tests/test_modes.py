@@ -10,7 +10,7 @@ from pydrake.multibody.tree import BodyIndex
 
 from scooter_drake import modes
 from scooter_drake.config import SimulationConfig, resolve_model_path
-from scooter_drake.diagram import MakeScooterDiagram, _spin_inertia
+from scooter_drake.diagram import MakeScooterDiagram
 from scooter_drake.simulate import cruise_state, set_initial_state
 from scooter_drake.systems.magic_formula import MagicFormulaLongitudinal
 
@@ -73,7 +73,9 @@ def _hand_formula(plant, plant_context, tyre, gravity):
         # rolling wheel spins at (hub forward speed) / (rolling radius = hub height).
         g = np.array([0.0, 1.0, -x_i])
         K += k * np.outer(g, g)
-        I_w = _spin_inertia(plant, f"{wheel}_wheel_spin")
+        # the wheel's effective spin inertia, 1 / (M^-1)_jj of its joint
+        j = plant.GetJointByName(f"{wheel}_wheel_spin").velocity_start()
+        I_w = 1.0 / np.linalg.inv(plant.CalcMassMatrix(plant_context))[j, j]
         roll = np.array([1.0, 0.0, z_i])
         M[2, 2] -= I_w  # the wheel's spin inertia does not pitch with the deck when it rolls
         M += I_w / hub[2] ** 2 * np.outer(roll, roll)

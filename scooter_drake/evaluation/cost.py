@@ -34,6 +34,8 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from scooter_drake.schema import TIME
+
 __all__ = [
     "DEFAULT_SIGNALS",
     "DEFAULT_WINDOW_S",
@@ -62,8 +64,8 @@ DEFAULT_SIGNALS: tuple[str, ...] = (
 DEFAULT_WINDOW_S: float = 0.5
 #: Window of the paper's Table 2 correlation coefficients: first 1 s of braking [s].
 DEFAULT_CORRELATION_WINDOW_S: float = 1.0
-#: Name of the time column of the shared DataFrame contract [s].
-TIME_COLUMN: str = "time_s"
+#: Name of the time column of the shared DataFrame contract [s], :data:`scooter_drake.schema.TIME`.
+TIME_COLUMN: str = TIME
 
 # Absolute tolerance [s] used when selecting samples in a window, so that a window end computed
 # as ``t_b + T0`` in floating point does not drop a sample lying on the boundary.
@@ -181,6 +183,11 @@ def _window_mask(time: np.ndarray, t_start: float, t_end: float) -> np.ndarray:
     return (time >= t_start - _WINDOW_TOL_S) & (time <= t_end + _WINDOW_TOL_S)
 
 
+def _check_window(window_s: float) -> None:
+    if not np.isfinite(window_s) or window_s <= 0.0:
+        raise ValueError(f"window_s must be positive, got {window_s}")
+
+
 def peak_features(
     time_s: Sequence[float] | np.ndarray,
     signal: Sequence[float] | np.ndarray,
@@ -235,17 +242,10 @@ def peak_features(
     n_nan = int(np.isnan(sw).sum())
     if n_nan:
         raise ValueError(f"{name!r} has {n_nan} NaN sample(s) in window [{t_start}, {t_end}] s")
-    i_u = int(np.argmax(sw))
-    i_v = int(np.argmin(sw))
-    u = float(sw[i_u])
-    v = float(sw[i_v])
+    i_u, i_v = int(np.argmax(sw)), int(np.argmin(sw))
+    u, v = float(sw[i_u]), float(sw[i_v])
     return PeakFeatures(
-        u=u,
-        v=v,
-        m=max(abs(u), abs(v)),
-        t_u=float(tw[i_u]),
-        t_v=float(tw[i_v]),
-        n_samples=n,
+        u=u, v=v, m=max(abs(u), abs(v)), t_u=float(tw[i_u]), t_v=float(tw[i_v]), n_samples=n
     )
 
 
@@ -331,8 +331,7 @@ def signal_error(
     ValueError
         See :func:`peak_features`; also if ``window_s <= 0``.
     """
-    if not np.isfinite(window_s) or window_s <= 0.0:
-        raise ValueError(f"window_s must be positive, got {window_s}")
+    _check_window(window_s)
     num = peak_features(
         sim_time, sim_signal, t_b_sim, t_b_sim + window_s, name=f"{name} (simulated)"
     )
@@ -433,8 +432,7 @@ def _aligned(
     name: str,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Measured samples in ``[0, window_s]`` after ``t_b_meas`` and the simulation on them."""
-    if not np.isfinite(window_s) or window_s <= 0.0:
-        raise ValueError(f"window_s must be positive, got {window_s}")
+    _check_window(window_s)
     ts = _as_1d("sim_time", sim_time)
     ss = _as_1d(f"{name} (simulated)", sim_signal)
     tm = _as_1d("meas_time", meas_time)

@@ -7,7 +7,9 @@ All inputs follow the shared DataFrame contract (SI column names: ``time_s``, ``
 absent is reported as NaN (see :data:`OPTIONAL_COLUMNS`). The single-metric functions raise a
 ``ValueError`` naming the missing column.
 
-Definitions (all times relative to the braking instant ``t_b`` unless stated):
+Definitions (all times relative to the braking instant ``t_b`` unless stated; the default
+thresholds are those of :mod:`scooter_drake.schema`, the filter is
+:func:`scooter_drake.runs.processing.butter_lowpass`):
 
 * **stop**: the first crossing, after ``t_b``, of ``speed_mps`` down to ``stop_speed_mps``
   (default 0.05 m/s), located by linear interpolation between samples. Stopping time and
@@ -46,6 +48,8 @@ from typing import Literal
 
 import numpy as np
 import pandas as pd
+
+from scooter_drake.schema import LOCK_MIN_SPEED_MPS, LOCK_OMEGA_RADPS, STOP_SPEED_MPS, TIME
 
 __all__ = [
     "OPTIONAL_COLUMNS",
@@ -135,7 +139,7 @@ class RequirementResult:
 
 @dataclass(frozen=True)
 class MetricSettings:
-    """Thresholds of :func:`braking_metrics`.
+    """Thresholds of :func:`braking_metrics` (defaults: :mod:`scooter_drake.schema`).
 
     Attributes
     ----------
@@ -150,9 +154,9 @@ class MetricSettings:
         None (default) uses the raw samples.
     """
 
-    stop_speed_mps: float = 0.05
-    lock_omega_radps: float = 0.3
-    lock_min_speed_mps: float = 0.5
+    stop_speed_mps: float = STOP_SPEED_MPS
+    lock_omega_radps: float = LOCK_OMEGA_RADPS
+    lock_min_speed_mps: float = LOCK_MIN_SPEED_MPS
     decel_filter_hz: float | None = None
 
     def __post_init__(self) -> None:
@@ -177,13 +181,13 @@ def _col(df: pd.DataFrame, column: str) -> np.ndarray:
 
 
 def _time(df: pd.DataFrame, t_b: float) -> np.ndarray:
-    t = _col(df, "time_s")
+    t = _col(df, TIME)
     if t.size < 2:
-        raise ValueError(f"time_s needs at least 2 samples, got {t.size}")
+        raise ValueError(f"{TIME} needs at least 2 samples, got {t.size}")
     if not np.all(np.isfinite(t)):
-        raise ValueError("time_s contains NaN or inf")
+        raise ValueError(f"{TIME} contains NaN or inf")
     if np.any(np.diff(t) < 0.0):
-        raise ValueError("time_s must be non-decreasing")
+        raise ValueError(f"{TIME} must be non-decreasing")
     if not np.isfinite(t_b) or t_b < t[0] or t_b >= t[-1]:
         raise ValueError(f"t_b = {t_b} s is outside the record [{t[0]}, {t[-1]}) s")
     return t
@@ -267,7 +271,7 @@ def distance_from_brake(df: pd.DataFrame, t_b: float) -> tuple[np.ndarray, np.nd
 
 
 def stopping_point(
-    df: pd.DataFrame, t_b: float, stop_speed_mps: float = 0.05
+    df: pd.DataFrame, t_b: float, stop_speed_mps: float = STOP_SPEED_MPS
 ) -> tuple[float, float]:
     """Stopping time and distance from ``t_b``.
 
@@ -278,7 +282,7 @@ def stopping_point(
     t_b : float
         Braking instant [s].
     stop_speed_mps : float, optional
-        Stop threshold [m/s], default 0.05.
+        Stop threshold [m/s], default :data:`~scooter_drake.schema.STOP_SPEED_MPS` (0.05).
 
     Returns
     -------
@@ -326,19 +330,8 @@ def mfdd(df: pd.DataFrame, t_b: float) -> float:
     return (v_b**2 - v_e**2) / (2.0 * ds)
 
 
-def _lowpass(t: np.ndarray, x: np.ndarray, cutoff_hz: float) -> np.ndarray:
-    from scipy.signal import butter, filtfilt
-
-    dt = float(np.median(np.diff(t)))
-    if dt <= 0.0:
-        raise ValueError("time_s must be increasing to filter ax_deck_mps2")
-    fs = 1.0 / dt
-    if cutoff_hz >= 0.5 * fs:
-        raise ValueError(
-            f"decel_filter_hz = {cutoff_hz} Hz is not below the Nyquist frequency {0.5 * fs} Hz"
-        )
-    b, a = butter(2, cutoff_hz / (0.5 * fs))
-    return filtfilt(b, a, x)
+#: Order of the zero-phase Butterworth low-pass of ``ax_deck_mps2`` (``decel_filter_hz``).
+_DECEL_FILTER_ORDER = 2
 
 
 def peak_deceleration(
@@ -371,7 +364,20 @@ def peak_deceleration(
     if filter_hz is not None:
         if np.isnan(ax).any():
             raise ValueError("ax_deck_mps2 contains NaN; cannot filter")
-        ax = _lowpass(t, ax, filter_hz)
+        # Imported here: scipy.signal (slow to import) is needed only to filter.
+        from scooter_drake.runs.processing import butter_lowpass
+
+        dt = float(np.median(np.diff(t)))
+        if dt <= 0.0:
+            raise ValueError(f"{TIME} must be increasing to filter ax_deck_mps2")
+        ax = butter_lowpass(
+            ax,
+            1.0 / dt,
+            filter_hz,
+            _DECEL_FILTER_ORDER,
+            cutoff_name="decel_filter_hz",
+            signal_name="ax_deck_mps2",
+        )
     t_a, ax_a = _after(t, ax, t_b, "ax_deck_mps2")
     if t_end is not None:
         ax_a = ax_a[t_a <= t_end]
@@ -382,8 +388,8 @@ def wheel_lock(
     df: pd.DataFrame,
     t_b: float,
     wheel: str,
-    lock_omega_radps: float = 0.3,
-    lock_min_speed_mps: float = 0.5,
+    lock_omega_radps: float = LOCK_OMEGA_RADPS,
+    lock_min_speed_mps: float = LOCK_MIN_SPEED_MPS,
 ) -> tuple[float, float, float]:
     """Lock onset, first-lock duration and total lock time of one wheel after ``t_b``.
 
@@ -399,7 +405,7 @@ def wheel_lock(
     wheel : {'front', 'rear'}
         Which wheel.
     lock_omega_radps, lock_min_speed_mps : float, optional
-        Thresholds [rad/s], [m/s].
+        Thresholds [rad/s], [m/s]; defaults from :mod:`scooter_drake.schema`.
 
     Returns
     -------
@@ -462,9 +468,57 @@ def check_requirement(
 # all metrics
 
 
-def _peak_after(df: pd.DataFrame, t: np.ndarray, t_b: float, column: str) -> np.ndarray:
-    _, x_a = _after(t, _col(df, column), t_b, column)
-    return x_a
+#: Rider metrics over ``[t_b, end of record]``: the reduction of each column's samples.
+_RIDER_METRICS = {
+    "peak_trunk_pitch_rate_radps": lambda x: np.max(np.abs(x)),
+    "rider_com_forward_m": lambda x: np.max(x - x[0]),
+    "peak_hand_force_N": np.max,
+    "foot_slip_m": lambda x: np.max(np.abs(x - x[0])),
+}
+
+
+def _stop_metrics(df: pd.DataFrame, t_b: float, cfg: MetricSettings) -> dict[str, float | bool]:
+    """Initial speed, stop, mean deceleration, MFDD and (windowed to the stop) peak decel."""
+    nan = float("nan")
+    v0 = initial_speed(df, t_b)
+    t_stop_rel, s_stop = stopping_point(df, t_b, cfg.stop_speed_mps)
+    stopped = bool(np.isfinite(t_stop_rel))
+    out: dict[str, float | bool] = {
+        "initial_speed_mps": v0,
+        "stopped": stopped,
+        "stopping_time_s": t_stop_rel,
+        "stopping_distance_m": s_stop,
+        "mean_decel_mps2": v0 / t_stop_rel if stopped and t_stop_rel > 0.0 else nan,
+        "mfdd_mps2": mfdd(df, t_b),
+        "peak_decel_mps2": nan,
+    }
+    if OPTIONAL_COLUMNS["peak_decel_mps2"] in df.columns:
+        t_end = t_b + t_stop_rel if stopped else None
+        out["peak_decel_mps2"] = peak_deceleration(df, t_b, t_end, cfg.decel_filter_hz)
+    return out
+
+
+def _lock_metrics(df: pd.DataFrame, t_b: float, cfg: MetricSettings) -> dict[str, float]:
+    """Onset, first duration and total lock time of each wheel (NaN without its column)."""
+    out: dict[str, float] = {}
+    for wheel, column in _WHEEL_COLUMNS.items():
+        values = (float("nan"),) * 3
+        if column in df.columns:
+            values = wheel_lock(df, t_b, wheel, cfg.lock_omega_radps, cfg.lock_min_speed_mps)
+        for part, value in zip(("onset", "duration", "total"), values, strict=True):
+            out[f"{wheel}_lock_{part}_s"] = value
+    return out
+
+
+def _rider_metrics(df: pd.DataFrame, t: np.ndarray, t_b: float) -> dict[str, float]:
+    """:data:`_RIDER_METRICS` of the columns present, NaN for the others."""
+    out = dict.fromkeys(_RIDER_METRICS, float("nan"))
+    for metric, reduce in _RIDER_METRICS.items():
+        column = OPTIONAL_COLUMNS[metric]
+        if column in df.columns:
+            _, x_a = _after(t, _col(df, column), t_b, column)
+            out[metric] = float(reduce(x_a))
+    return out
 
 
 def braking_metrics(
@@ -513,58 +567,11 @@ def braking_metrics(
     req.threshold(brakes)  # validates ``brakes`` before any work
     t = _time(df, t_b)
     _col(df, "speed_mps")
-    nan = float("nan")
     out: dict[str, float | bool | str] = {"t_b_s": float(t_b)}
-
-    v0 = initial_speed(df, t_b)
-    t_stop_rel, s_stop = stopping_point(df, t_b, cfg.stop_speed_mps)
-    stopped = bool(np.isfinite(t_stop_rel))
-    out["initial_speed_mps"] = v0
-    out["stopped"] = stopped
-    out["stopping_time_s"] = t_stop_rel
-    out["stopping_distance_m"] = s_stop
-    out["mean_decel_mps2"] = v0 / t_stop_rel if stopped and t_stop_rel > 0.0 else nan
-    d_m = mfdd(df, t_b)
-    out["mfdd_mps2"] = d_m
-
-    if "ax_deck_mps2" in df.columns:
-        t_end = t_b + t_stop_rel if stopped else None
-        out["peak_decel_mps2"] = peak_deceleration(df, t_b, t_end, cfg.decel_filter_hz)
-    else:
-        out["peak_decel_mps2"] = nan
-
-    for wheel, column in _WHEEL_COLUMNS.items():
-        if column in df.columns:
-            onset, duration, total = wheel_lock(
-                df, t_b, wheel, cfg.lock_omega_radps, cfg.lock_min_speed_mps
-            )
-        else:
-            onset, duration, total = nan, nan, nan
-        out[f"{wheel}_lock_onset_s"] = onset
-        out[f"{wheel}_lock_duration_s"] = duration
-        out[f"{wheel}_lock_total_s"] = total
-
-    if "gyro_trunk_y_radps" in df.columns:
-        x = _peak_after(df, t, t_b, "gyro_trunk_y_radps")
-        out["peak_trunk_pitch_rate_radps"] = float(np.max(np.abs(x)))
-    else:
-        out["peak_trunk_pitch_rate_radps"] = nan
-    if "rider_com_x_rel_deck_m" in df.columns:
-        x = _peak_after(df, t, t_b, "rider_com_x_rel_deck_m")
-        out["rider_com_forward_m"] = float(np.max(x - x[0]))
-    else:
-        out["rider_com_forward_m"] = nan
-    if "hand_force_N" in df.columns:
-        out["peak_hand_force_N"] = float(np.max(_peak_after(df, t, t_b, "hand_force_N")))
-    else:
-        out["peak_hand_force_N"] = nan
-    if "foot_slip_m" in df.columns:
-        x = _peak_after(df, t, t_b, "foot_slip_m")
-        out["foot_slip_m"] = float(np.max(np.abs(x - x[0])))
-    else:
-        out["foot_slip_m"] = nan
-
-    res = check_requirement(d_m, brakes, req)
+    out.update(_stop_metrics(df, t_b, cfg))
+    out.update(_lock_metrics(df, t_b, cfg))
+    out.update(_rider_metrics(df, t, t_b))
+    res = check_requirement(out["mfdd_mps2"], brakes, req)
     out["brakes"] = brakes
     out["min_decel_threshold_mps2"] = res.threshold_mps2
     out["passes_min_decel"] = res.passes

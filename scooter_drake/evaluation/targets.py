@@ -29,8 +29,8 @@ import numpy as np
 import pandas as pd
 import yaml
 
-from scooter_drake.evaluation.cost import TIME_COLUMN, peak_features, saturated_ratio
-from scooter_drake.schema import LEVELS
+from scooter_drake.evaluation.cost import peak_features, saturated_ratio
+from scooter_drake.schema import LEVELS, TIME
 
 __all__ = [
     "LEVELS",
@@ -346,9 +346,9 @@ def features_from_simulation(
         raise ValueError(f"level must be one of {LEVELS} or None, got {level!r}")
     if not np.isfinite(window_s) or window_s <= 0.0:
         raise ValueError(f"window_s must be positive, got {window_s}")
-    if TIME_COLUMN not in df.columns:
-        raise ValueError(f"DataFrame has no column {TIME_COLUMN!r}")
-    t = df[TIME_COLUMN].to_numpy(dtype=float)
+    if TIME not in df.columns:
+        raise ValueError(f"DataFrame has no column {TIME!r}")
+    t = df[TIME].to_numpy(dtype=float)
     rows = []
     for sig in signals:
         if sig not in df.columns:
@@ -416,6 +416,118 @@ def _lookup_table(
     )
 
 
+class _Predictions:
+    """Predicted values by target name and by key; collects the targets left without one."""
+
+    def __init__(self, predicted: Mapping[object, float] | pd.DataFrame | TargetSet):
+        self.by_name, self.by_key = _lookup_table(predicted)
+        self.missing: list[str] = []
+
+    def find(self, level: str, signal: str, statistic: str, name: str | None) -> float | None:
+        if name is not None and name in self.by_name:
+            return self.by_name[name]
+        for key in ((level, signal, statistic), (None, signal, statistic)):
+            if key in self.by_key:
+                return self.by_key[key]
+        return None
+
+    def value(
+        self,
+        level: str,
+        signal: str,
+        statistic: str,
+        name: str | None,
+        time_names: tuple[str | None, str | None] = (None, None),
+    ) -> float:
+        """The prediction (a ``tau`` from predicted ``time_of_max - time_of_min`` if need be);
+        NaN, and the target noted as missing, when there is none."""
+        value = self.find(level, signal, statistic, name)
+        if value is None and statistic == "tau":
+            t_max = self.find(level, signal, "time_of_max", time_names[0])
+            t_min = self.find(level, signal, "time_of_min", time_names[1])
+            if t_max is not None and t_min is not None:
+                value = t_max - t_min
+        if value is None:
+            self.missing.append(name or f"{level}/{signal}/{statistic}")
+            return float("nan")
+        if not np.isfinite(value):
+            raise ValueError(f"predicted value for {name or (level, signal, statistic)} is {value}")
+        return float(value)
+
+
+_TABLE_COLUMNS = [
+    "name",
+    "level",
+    "signal",
+    "statistic",
+    "term",
+    "target",
+    "predicted",
+    "scale",
+    "eps",
+]
+
+
+def _scored_terms(stats: Mapping[str, SummaryTarget]) -> list[tuple[str, str, float, float]]:
+    """``(statistic, name, target, scale)`` of each term of one (level, signal): ``max`` and
+    ``min`` over ``m_e``, then ``tau`` (given, or from the two times) over ``|tau_e|``."""
+    peaks = [stats[s].value for s in ("max", "min") if s in stats]
+    m_e = max(abs(p) for p in peaks) if peaks else float("nan")
+    scored = [(s, stats[s].name, stats[s].value, m_e) for s in ("max", "min") if s in stats]
+    if "tau" in stats:
+        tau_e = stats["tau"].value
+        scored.append(("tau", stats["tau"].name, tau_e, abs(tau_e)))
+    elif "time_of_max" in stats and "time_of_min" in stats:
+        tau_e = stats["time_of_max"].value - stats["time_of_min"].value
+        name = f"{stats['time_of_max'].name}-{stats['time_of_min'].name}"
+        scored.append(("tau", name, tau_e, abs(tau_e)))
+    return scored
+
+
+def _term_rows(
+    level: str, signal: str, stats: Mapping[str, SummaryTarget], predictions: _Predictions
+) -> list[dict[str, object]]:
+    """The rows of :attr:`TargetScore.table` for one (level, signal)."""
+    time_names = (
+        stats["time_of_max"].name if "time_of_max" in stats else None,
+        stats["time_of_min"].name if "time_of_min" in stats else None,
+    )
+    rows = []
+    for stat, name, target, scale in _scored_terms(stats):
+        lookup_name = name if stat != "tau" or "tau" in stats else None
+        pred = predictions.value(level, signal, stat, lookup_name, time_names)
+        eps = 1.0 if np.isnan(pred) else saturated_ratio(pred - target, scale)
+        rows.append(
+            {
+                "name": name,
+                "level": level,
+                "signal": signal,
+                "statistic": stat,
+                "term": _TERM[stat],
+                "target": target,
+                "predicted": pred,
+                "scale": scale,
+                "eps": eps,
+            }
+        )
+    return rows
+
+
+def _sums_by_level(table: pd.DataFrame) -> pd.DataFrame:
+    """:attr:`TargetScore.by_level` of a term table."""
+    rows = []
+    for level in LEVELS:
+        sub = table[table["level"] == level]
+        if sub.empty:
+            continue
+        sums = {term: float(sub.loc[sub["term"] == term, "eps"].sum()) for term in _TERM.values()}
+        rows.append(
+            {"level": level, **sums, "eps": float(sub["eps"].sum()), "n_terms": int(len(sub))}
+        )
+    columns = ["level", "eps_u", "eps_v", "eps_tau", "eps", "n_terms"]
+    return pd.DataFrame(rows, columns=columns).set_index("level")
+
+
 def score_targets(
     predicted: Mapping[object, float] | pd.DataFrame | TargetSet,
     targets: TargetSet,
@@ -456,110 +568,19 @@ def score_targets(
     """
     if missing not in ("raise", "saturate"):
         raise ValueError(f"missing must be 'raise' or 'saturate', got {missing!r}")
-    by_name, by_key = _lookup_table(predicted)
-    single_level = len(targets.levels) == 1
-    if not single_level and any(k[0] is None for k in by_key):
+    predictions = _Predictions(predicted)
+    if len(targets.levels) != 1 and any(k[0] is None for k in predictions.by_key):
         raise ValueError(
             "predicted values without a level can only be scored against a single-level target "
             f"set; targets hold levels {targets.levels}"
         )
-
-    def find(level: str, signal: str, statistic: str, name: str | None) -> float | None:
-        if name is not None and name in by_name:
-            return by_name[name]
-        for key in ((level, signal, statistic), (None, signal, statistic)):
-            if key in by_key:
-                return by_key[key]
-        return None
-
-    missing_names: list[str] = []
-
-    def predicted_value(
-        level: str,
-        signal: str,
-        statistic: str,
-        name: str | None,
-        time_names: tuple[str | None, str | None] = (None, None),
-    ) -> float:
-        value = find(level, signal, statistic, name)
-        if value is None and statistic == "tau":
-            t_max = find(level, signal, "time_of_max", time_names[0])
-            t_min = find(level, signal, "time_of_min", time_names[1])
-            if t_max is not None and t_min is not None:
-                value = t_max - t_min
-        if value is None:
-            missing_names.append(name or f"{level}/{signal}/{statistic}")
-            return float("nan")
-        if not np.isfinite(value):
-            raise ValueError(f"predicted value for {name or (level, signal, statistic)} is {value}")
-        return float(value)
-
-    rows = []
     pairs: dict[tuple[str, str], dict[str, SummaryTarget]] = {}
     for t in targets.targets:
         pairs.setdefault((t.level, t.signal), {})[t.statistic] = t
+    rows = []
     for (level, signal), stats in pairs.items():
-        peaks = [stats[s].value for s in ("max", "min") if s in stats]
-        m_e = max(abs(p) for p in peaks) if peaks else float("nan")
-        scored: list[tuple[str, str, float, float]] = []  # (statistic, name, target, scale)
-        for stat in ("max", "min"):
-            if stat in stats:
-                scored.append((stat, stats[stat].name, stats[stat].value, m_e))
-        if "tau" in stats:
-            tau_e = stats["tau"].value
-            scored.append(("tau", stats["tau"].name, tau_e, abs(tau_e)))
-        elif "time_of_max" in stats and "time_of_min" in stats:
-            tau_e = stats["time_of_max"].value - stats["time_of_min"].value
-            name = f"{stats['time_of_max'].name}-{stats['time_of_min'].name}"
-            scored.append(("tau", name, tau_e, abs(tau_e)))
-        time_names = (
-            stats["time_of_max"].name if "time_of_max" in stats else None,
-            stats["time_of_min"].name if "time_of_min" in stats else None,
-        )
-        for stat, name, target, scale in scored:
-            lookup_name = name if stat != "tau" or "tau" in stats else None
-            pred = predicted_value(level, signal, stat, lookup_name, time_names)
-            if np.isnan(pred):
-                eps = 1.0
-            else:
-                eps = saturated_ratio(pred - target, scale)
-            rows.append(
-                {
-                    "name": name,
-                    "level": level,
-                    "signal": signal,
-                    "statistic": stat,
-                    "term": _TERM[stat],
-                    "target": target,
-                    "predicted": pred,
-                    "scale": scale,
-                    "eps": eps,
-                }
-            )
-    if missing_names and missing == "raise":
-        raise ValueError(f"no predicted value for target(s): {missing_names}")
-    columns = [
-        "name",
-        "level",
-        "signal",
-        "statistic",
-        "term",
-        "target",
-        "predicted",
-        "scale",
-        "eps",
-    ]
-    table = pd.DataFrame(rows, columns=columns)
-    by_level_rows = []
-    for level in LEVELS:
-        sub = table[table["level"] == level]
-        if sub.empty:
-            continue
-        sums = {term: float(sub.loc[sub["term"] == term, "eps"].sum()) for term in _TERM.values()}
-        by_level_rows.append(
-            {"level": level, **sums, "eps": float(sub["eps"].sum()), "n_terms": int(len(sub))}
-        )
-    by_level = pd.DataFrame(
-        by_level_rows, columns=["level", "eps_u", "eps_v", "eps_tau", "eps", "n_terms"]
-    ).set_index("level")
-    return TargetScore(table=table, by_level=by_level)
+        rows.extend(_term_rows(level, signal, stats, predictions))
+    if predictions.missing and missing == "raise":
+        raise ValueError(f"no predicted value for target(s): {predictions.missing}")
+    table = pd.DataFrame(rows, columns=_TABLE_COLUMNS)
+    return TargetScore(table=table, by_level=_sums_by_level(table))

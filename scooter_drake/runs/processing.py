@@ -2,6 +2,47 @@
 
 All functions take a run-format DataFrame (``time_s`` [s] plus SI signal columns) and return a
 new object; inputs are never modified.
+
+Braking onset (:func:`detect_braking_onset`)
+-------------------------------------------
+Methods:
+
+``"brake"``
+    First rising edge of the ``brake`` command: the first sample above
+    ``brake_threshold``, linearly interpolated with the previous one.  For a sampled 0->1
+    step the error is below one sample period (5 ms at 200 Hz).
+``"ax"``
+    From ``ax_deck_mps2`` (vehicle system; no filtering needed).  (1) Baseline ``b0`` =
+    median of the first ``baseline_s``; braking plateau = minimum of the 0.2 s moving
+    median; braking must be deeper than ``min_drop_sigma`` noise sd.  (2) Coarse time
+    ``t_c``: the 50 ms moving median falls below the midpoint between baseline and
+    plateau (robust to spikes and noise).  (3) Refined cruise baseline ``b`` and noise sd
+    ``sigma`` (1.4826 MAD) over ``baseline_s`` ending ``guard_s`` before ``t_c``.
+    (4) Refinement backwards to the start of the drop inside ``[t_c - guard_s, t_c]``,
+    as the mean of two estimators with independent failure modes:
+    (a) one-sided CUSUM ``S_j = max(0, S_(j-1) + b - ax_j - k_sigma*sigma)``: the drop
+    starts after the last sample where ``S = 0`` (estimate: half a sample later); it
+    reacts to the motor-cut coast-down step (~0.2-0.3 m/s^2, several sigma) present at
+    t_b even when the brake bites later, but a cluster of noise can start it 1-4 samples
+    early;  (b) least-squares hinge ``ax = b`` then ``b - s (t - tau)`` fitted on the
+    samples up to 30 % of the drop, ``tau`` on a 0.5 ms grid; it averages the noise but
+    is biased by the ramp shape (+/- 4 ms).
+``"wheel"``
+    Same algorithm on ``d(omega_mean)/dt`` [rad/s^2] of the wheel speeds after a
+    zero-phase low-pass at ``wheel_cutoff_hz``; used only when ``ax_deck_mps2`` is absent.
+    The symmetric filter smears the drop earlier (about -15 ms at 10 Hz, -3 ms at
+    20 Hz); with the default tachometer model (0.05 rad/s steps, 0.02 rad/s noise) the
+    measured error is -3 +/- 3 ms, worst case ~12 ms.
+``"auto"``
+    ``"brake"`` when a brake column with a rising edge exists, else ``"ax"``, else
+    ``"wheel"``.
+
+Accuracy (tests/test_runs_processing.py; 200 Hz, ax noise sd 0.05 m/s^2, cruise
+6.94 m/s, motor-cut step 0.15-0.35 m/s^2, raised-cosine brake ramp 20-50 ms to 1.5, 3 or
+5 m/s^2, random transient spike, onset off the sample grid, 40 seeds per level):
+``"ax"`` error -0.5 +/- 2.1 ms (light), +1.3 +/- 1.7 ms (medium), +2.3 +/- 2.2 ms
+(heavy), worst case 8 ms.  Without the motor-cut step the estimate is late by
++6 +/- 2.5 ms (worst 12 ms), the time a raised-cosine ramp needs to leave the noise.
 """
 
 from __future__ import annotations
@@ -17,6 +58,7 @@ from .format import BODY_SIGNALS, COMMAND_SIGNALS, SIGNALS, TIME
 
 __all__ = [
     "align_body_to_vehicle",
+    "butter_lowpass",
     "detect_braking_onset",
     "lowpass",
     "sampling_rate",
@@ -46,17 +88,74 @@ def sampling_rate(df: pd.DataFrame) -> float:
     return 1.0 / dt
 
 
+def butter_lowpass(
+    values: np.ndarray,
+    fs_hz: float,
+    cutoff_hz: float,
+    order: int,
+    *,
+    cutoff_name: str = "cutoff_hz",
+    signal_name: str = "signal",
+) -> np.ndarray:
+    """Zero-phase Butterworth low-pass (``scipy.signal.sosfiltfilt``): the package's one filter.
+
+    The filter of order ``order`` (second-order sections) is run forwards and backwards along
+    the first axis, so the phase is zero and the magnitude response is squared:
+    ``|H(f)|^2 = 1 / (1 + (tan(pi f/fs) / tan(pi fc/fs))^(2N))`` (bilinear design), i.e. an
+    amplitude gain of exactly 1/2 (-6 dB) at the cutoff. :func:`lowpass` applies it to the
+    columns of a run (order 4, the paper's), the braking metrics to the deck deceleration
+    (order 2).
+
+    Parameters
+    ----------
+    values : array_like
+        Uniformly sampled signal, shape ``(n,)``, or ``(n, k)`` for ``k`` signals.
+    fs_hz : float
+        Sampling rate [Hz].
+    cutoff_hz : float
+        Cutoff frequency of the single-pass filter [Hz], in ``(0, fs_hz / 2)``.
+    order : int
+        Order of the single-pass filter (the effective order is doubled by the two passes).
+    cutoff_name, signal_name : str
+        The caller's names of the cutoff and of the signal, for the error messages.
+
+    Returns
+    -------
+    numpy.ndarray
+        The filtered samples, float64, same shape as ``values``.
+
+    Raises
+    ------
+    ValueError
+        Cutoff not below the Nyquist frequency ``fs_hz / 2`` (or not positive), or too few
+        samples for the filter padding.
+    """
+    nyquist = 0.5 * fs_hz
+    if not 0 < cutoff_hz < nyquist:
+        raise ValueError(
+            f"{cutoff_name}={cutoff_hz} must be in (0, {nyquist:g}) Hz (positive and below the "
+            "Nyquist frequency)"
+        )
+    x = np.asarray(values, dtype=np.float64)
+    if x.size == 0:  # e.g. no column to filter
+        return x.copy()
+    sos = signal.butter(order, cutoff_hz, btype="low", fs=fs_hz, output="sos")
+    try:
+        return signal.sosfiltfilt(sos, x, axis=0)
+    except ValueError as exc:
+        raise ValueError(f"cannot filter {signal_name} ({x.shape[0]} samples): {exc}") from None
+
+
 def lowpass(
     df: pd.DataFrame,
     columns: Sequence[str] | None = None,
     cutoff_hz: float = 20.0,
     order: int = 4,
 ) -> pd.DataFrame:
-    """Zero-phase Butterworth low-pass filter (``scipy.signal.sosfiltfilt``), as in the paper.
+    """Zero-phase Butterworth low-pass filter of DataFrame columns, as in the paper.
 
-    The filter of order ``order`` is run forwards and backwards, so the phase is zero and the
-    magnitude response is squared: ``|H(f)|^2 = 1 / (1 + (tan(pi f/fs) / tan(pi fc/fs))^(2N))``
-    (bilinear design), i.e. an amplitude gain of exactly 1/2 (-6 dB) at the cutoff.
+    :func:`butter_lowpass` on each selected column: the filter of order ``order`` is run
+    forwards and backwards, so the phase is zero and the amplitude gain is 1/2 at the cutoff.
 
     Parameters
     ----------
@@ -85,16 +184,13 @@ def lowpass(
     missing = [c for c in columns if c not in df.columns]
     if missing:
         raise ValueError(f"columns not in the DataFrame: {missing}")
-    if not 0 < cutoff_hz < fs / 2:
-        raise ValueError(f"cutoff_hz={cutoff_hz} must be in (0, {fs / 2:g}) Hz")
-    sos = signal.butter(order, cutoff_hz, btype="low", fs=fs, output="sos")
+    columns = list(columns)
+    filtered = butter_lowpass(
+        df[columns].to_numpy(dtype=np.float64), fs, cutoff_hz, order, signal_name=f"{columns}"
+    )
     out = df.copy()
-    for col in columns:
-        x = df[col].to_numpy(dtype=np.float64)
-        try:
-            out[col] = signal.sosfiltfilt(sos, x)
-        except ValueError as exc:
-            raise ValueError(f"cannot filter {col!r} ({len(x)} samples): {exc}") from None
+    for j, col in enumerate(columns):
+        out[col] = filtered[:, j]
     return out
 
 
@@ -224,48 +320,8 @@ def detect_braking_onset(
     min_drop_sigma: float = 10.0,
     wheel_cutoff_hz: float = 20.0,
 ) -> float:
-    """Braking onset time t_b of a run [s].
-
-    Notes
-    -----
-    Methods:
-
-    ``"brake"``
-        First rising edge of the ``brake`` command: the first sample above
-        ``brake_threshold``, linearly interpolated with the previous one.  For a sampled 0->1
-        step the error is below one sample period (5 ms at 200 Hz).
-    ``"ax"``
-        From ``ax_deck_mps2`` (vehicle system; no filtering needed).  (1) Baseline ``b0`` =
-        median of the first ``baseline_s``; braking plateau = minimum of the 0.2 s moving
-        median; braking must be deeper than ``min_drop_sigma`` noise sd.  (2) Coarse time
-        ``t_c``: the 50 ms moving median falls below the midpoint between baseline and
-        plateau (robust to spikes and noise).  (3) Refined cruise baseline ``b`` and noise sd
-        ``sigma`` (1.4826 MAD) over ``baseline_s`` ending ``guard_s`` before ``t_c``.
-        (4) Refinement backwards to the start of the drop inside ``[t_c - guard_s, t_c]``,
-        as the mean of two estimators with independent failure modes:
-        (a) one-sided CUSUM ``S_j = max(0, S_(j-1) + b - ax_j - k_sigma*sigma)``: the drop
-        starts after the last sample where ``S = 0`` (estimate: half a sample later); it
-        reacts to the motor-cut coast-down step (~0.2-0.3 m/s^2, several sigma) present at
-        t_b even when the brake bites later, but a cluster of noise can start it 1-4 samples
-        early;  (b) least-squares hinge ``ax = b`` then ``b - s (t - tau)`` fitted on the
-        samples up to 30 % of the drop, ``tau`` on a 0.5 ms grid; it averages the noise but
-        is biased by the ramp shape (+/- 4 ms).
-    ``"wheel"``
-        Same algorithm on ``d(omega_mean)/dt`` [rad/s^2] of the wheel speeds after a
-        zero-phase low-pass at ``wheel_cutoff_hz``; used only when ``ax_deck_mps2`` is absent.
-        The symmetric filter smears the drop earlier (about -15 ms at 10 Hz, -3 ms at
-        20 Hz); with the default tachometer model (0.05 rad/s steps, 0.02 rad/s noise) the
-        measured error is -3 +/- 3 ms, worst case ~12 ms.
-    ``"auto"``
-        ``"brake"`` when a brake column with a rising edge exists, else ``"ax"``, else
-        ``"wheel"``.
-
-    Accuracy (tests/test_runs_processing.py; 200 Hz, ax noise sd 0.05 m/s^2, cruise
-    6.94 m/s, motor-cut step 0.15-0.35 m/s^2, raised-cosine brake ramp 20-50 ms to 1.5, 3 or
-    5 m/s^2, random transient spike, onset off the sample grid, 40 seeds per level):
-    ``"ax"`` error -0.5 +/- 2.1 ms (light), +1.3 +/- 1.7 ms (medium), +2.3 +/- 2.2 ms
-    (heavy), worst case 8 ms.  Without the motor-cut step the estimate is late by
-    +6 +/- 2.5 ms (worst 12 ms), the time a raised-cosine ramp needs to leave the noise.
+    """Braking onset time t_b of a run [s], by the methods of the module docstring
+    ("Braking onset").
 
     Parameters
     ----------
