@@ -26,12 +26,7 @@ def plot_maneuver(frame: pd.DataFrame, *, t_brake_s: float | None = None, title:
         axes[1].plot(time, frame["speed_mps"] * 3.6, color="tab:green")
         axes[1].set_ylabel("forward speed [km/h]")
     axes[2].plot(time, frame["ax_deck_mps2"], color="tab:red", linewidth=0.8)
-    axes[2].set_ylabel("deck a$_x$ (specific force) [m/s$^2$]")
-    axes[2].set_xlabel("time [s]")
-    for axis in axes:
-        axis.grid(True, alpha=0.3)
-        if t_brake_s is not None:
-            axis.axvline(t_brake_s, color="k", linestyle=":", linewidth=1.0)
+    _finish_maneuver_axes(axes, t_brake_s)
     if t_brake_s is not None:
         axes[0].annotate(
             "braking onset $t_b$",
@@ -43,6 +38,16 @@ def plot_maneuver(frame: pd.DataFrame, *, t_brake_s: float | None = None, title:
     if title:
         fig.suptitle(title)
     return fig
+
+
+def _finish_maneuver_axes(axes, t_brake_s: float | None) -> None:
+    """Deck a_x label, time axis, grids and the braking onset line of the three maneuver axes."""
+    axes[2].set_ylabel("deck a$_x$ (specific force) [m/s$^2$]")
+    axes[2].set_xlabel("time [s]")
+    for axis in axes:
+        axis.grid(True, alpha=0.3)
+        if t_brake_s is not None:
+            axis.axvline(t_brake_s, color="k", linestyle=":", linewidth=1.0)
 
 
 def save_figure(fig, path: str | Path) -> Path:
@@ -75,12 +80,7 @@ def plot_levels(frames: dict, *, t_brake_s: float | None = None, title: str = ""
     axes[0].set_ylabel("wheel spin rate [rad/s]")
     axes[0].legend(loc="upper right", fontsize=7, ncol=2)
     axes[1].set_ylabel("forward speed [km/h]")
-    axes[2].set_ylabel("deck a$_x$ (specific force) [m/s$^2$]")
-    axes[2].set_xlabel("time [s]")
-    for axis in axes:
-        axis.grid(True, alpha=0.3)
-        if t_brake_s is not None:
-            axis.axvline(t_brake_s, color="k", linestyle=":", linewidth=1.0)
+    _finish_maneuver_axes(axes, t_brake_s)
     if title:
         fig.suptitle(title)
     return fig
