@@ -10,8 +10,9 @@ Every case offers the diagnosis the same five candidates, among them the ones an
 effect is most easily confused with (drag, rolling resistance and grade all slow the scooter;
 friction and brake lag both change the onset). The expected values are the injected ones.
 Four single-effect cases run only with ``-m slow`` (one to two minutes each); their figures
-are in the README. The default pair (brake lag on a wet road) is offered three candidates to
-keep the default run short; the drag + brake pair is offered all five (``-m slow``).
+are in docs/results/diagnosis-proofs.md. The default pair (brake lag on a wet road) is offered
+three candidates to keep the default run short; the drag + brake pair is offered all five
+(``-m slow``).
 """
 
 import dataclasses

@@ -149,8 +149,9 @@ def _short_config(**numerics):
 def test_locked_wheel_does_not_chatter_at_plant_rate():
     """Log every plant step through a rear lock: no period-2 limit cycle, the scooter stops.
 
-    drake-notes: an explicit tyre made the locked wheel flip between about -62 and -2 rad/s every
-    step while the scooter kept rolling; a logger at 10 ms saw only one phase.
+    Seen on a prototype of this model: an explicit tyre made the locked wheel flip between about
+    -62 and -2 rad/s every step while the scooter kept rolling; a logger at 10 ms saw only one
+    phase.
     """
     config = _short_config(time_step_s=0.002, log_period_s=0.002)
     frame = simulate(config)

@@ -9,8 +9,9 @@ The tyre is the only place where the road acts on the scooter. Per wheel and per
    (zero when the tyre leaves the road);
 3. solves the wheel spin of the coming step with backward Euler, with the drive torque, the brake
    friction capacity and the Magic Formula force all evaluated at the *end-of-step* spin. An
-   explicit tyre falls into a period-2 limit cycle when a small wheel locks (drake-notes: the
-   wheel flips between about -62 and -2 rad/s every step and the scooter never stops); the
+   explicit tyre falls into a period-2 limit cycle when a small wheel locks (seen on a prototype
+   of this model: the wheel flips between about -62 and -2 rad/s every step and the scooter never
+   stops); the
    implicit step removes it, and the brake friction can hold the wheel exactly locked;
 4. applies the tyre force at the contact point as an ExternallyAppliedSpatialForce, and the
    realised axle torque (drive + brake friction) through the plant's actuation input.

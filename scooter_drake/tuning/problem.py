@@ -4,7 +4,7 @@
 bounding-box constraint from the parameters' bounds, and the objective added as a Python cost.
 
 Drake calls a Python cost with ``AutoDiffXd`` arrays even for derivative-free NLopt algorithms
-(docs: shared/drake-notes.md, "Optimisation"); the cost wrapper takes the values out with
+(measured on a prototype of this model); the cost wrapper takes the values out with
 ``ExtractValue`` and returns an ``AutoDiffXd`` with a zero gradient, so only derivative-free
 algorithms give meaningful results.
 
