@@ -123,7 +123,12 @@ def _add_diagnose(sub) -> None:
     """The ``diagnose`` sub-command's arguments."""
     diagnose = sub.add_parser("diagnose", help="find the physical effect the model lacks")
     diagnose.add_argument("dataset", type=Path, help="data set folder")
-    diagnose.add_argument("--model", type=Path, help="(tuned) model YAML (default parameters)")
+    diagnose.add_argument(
+        "--model",
+        type=Path,
+        help="(tuned) model YAML (default: the default parameters, with the anatomical rider when "
+        "the data have body signals, else the lumped rider)",
+    )
     diagnose.add_argument("--out", type=Path, default=Path("diagnosis"), help="report folder")
     diagnose.add_argument("--fit-levels", nargs="+", default=["heavy"], help="levels fitted on")
     diagnose.add_argument(
@@ -274,7 +279,7 @@ def _diagnose(args) -> int:
         result = diagnose(
             args.dataset,
             args.out,
-            model=load_model(args.model),
+            model=load_model(args.model) if args.model else None,
             fit_levels=tuple(args.fit_levels),
             candidates=args.candidates,
             workers=args.workers,
@@ -286,8 +291,12 @@ def _diagnose(args) -> int:
     except (OSError, ValueError, RunFormatError) as err:
         print(f"scooter-drake diagnose: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    found = " + ".join(result.chosen) or "nothing significant"
-    print(f"wrote {args.out}/report.md in {result.wall_time_s:.0f} s; missing effect: {found}")
+    found = " + ".join(result.chosen) or "no library effect"
+    print(
+        f"wrote {args.out}/report.md and verdict.json in {result.wall_time_s:.0f} s; verdict: "
+        f"{result.verdict.replace('_', ' ')} ({found}; residual "
+        f"{result.remaining_over_floor:.2f} x its floor)"
+    )
     return 0
 
 

@@ -16,8 +16,11 @@ three candidates to keep the default run short; the drag + brake pair is offered
 """
 
 import dataclasses
+import json
 
+import numpy as np
 import pytest
+from pydrake.systems.framework import LeafSystem
 
 from scooter_drake.config import SimulationConfig
 from scooter_drake.diagnosis.report import diagnose
@@ -51,14 +54,14 @@ def short():
     return config
 
 
-def controlled_rig(truth, folder):
+def controlled_rig(truth, folder, extra_systems=()):
     sensors = SensorConfig(
         accelerometer=dataclasses.replace(ahrs_accelerometer(), bias=0.0, bias_sd=0.0),
         gyroscope=dataclasses.replace(opal_gyroscope(), bias=0.0, bias_sd=0.0),
     )
     variation = RunVariation(braking_level_sd=0.0, initial_speed_sd_mps=0.0)
     rig = RigConfig(truth=truth, repetitions=1, seed=11, sensors=sensors, variation=variation)
-    run_rig(rig, folder, progress=False)
+    run_rig(rig, folder, progress=False, extra_systems=extra_systems)
     return folder
 
 
@@ -110,6 +113,9 @@ def test_injected_effect_is_ranked_first_sized_and_improves(case, name):
     before = diagnosis.before["totals"].set_index("level")["total_eps"]
     after = diagnosis.after["totals"].set_index("level")["total_eps"]
     assert after["medium"] + after["light"] < before["medium"] + before["light"]
+    # the right model explains the whole record: every signal and phase at its floor
+    assert diagnosis.verdict == "explained" and diagnosis.adequate, diagnosis.record_after
+    assert diagnosis.remaining_over_floor <= 2.0 < diagnosis.before_over_floor
 
 
 WET = {"road_friction": {"level": 0.7}}
@@ -131,6 +137,7 @@ def test_pair_of_effects_both_found(tmp_path_factory, effects, candidates):
     assert diagnosis.joint is not None  # refitted together
     assert diagnosis.deletion.significant.all()
     assert "Step 2" in (out / "report.md").read_text()
+    assert diagnosis.verdict == "explained", diagnosis.record_after
 
 
 def test_report_files_and_augmented_model(case):
@@ -145,6 +152,16 @@ def test_report_files_and_augmented_model(case):
     )
     assert (out / "residuals_before_after.png").stat().st_size > 0
     assert (out / "residual_laws.csv").stat().st_size > 0
+    verdict = json.loads((out / "verdict.json").read_text())
+    assert verdict["verdict"] == "explained" and verdict["adequate"] is True
+    assert verdict["chosen"] == [
+        {"effect": "aero_drag", "parameters": diagnosis.augmented.effects["aero_drag"]}
+    ]
+    assert verdict["remaining_residual_over_floor"] <= 2.0
+    for law in verdict["laws"]:
+        assert set(law) >= {"target", "terms", "coefficients", "significant", "interpretation"}
+    assert set(verdict["error_by_level"]) == {"heavy", "medium", "light"}
+    assert text.startswith("# Diagnosis") and "**Verdict: explained**" in text.split("##")[0]
 
 
 def test_null_control_reports_nothing_significant(tmp_path_factory):
@@ -153,6 +170,8 @@ def test_null_control_reports_nothing_significant(tmp_path_factory):
     assert diagnosis.chosen == ()
     # nor does the data-driven path find a law in any residual
     assert diagnosis.laws and not any(law.significant for law in diagnosis.laws)
+    # and the model is adequate: nothing is missing
+    assert diagnosis.verdict == "nothing_found" and diagnosis.adequate, diagnosis.record_before
 
 
 def test_effect_left_out_of_the_library_shows_its_form(tmp_path_factory):
@@ -166,3 +185,59 @@ def test_effect_left_out_of_the_library_shows_its_form(tmp_path_factory):
     assert force.significant and force.terms in (("v^2",), ("v|v|",)), force.describe()
     assert -force.coef[force.terms[0]] == pytest.approx(0.5 * 1.2 * 0.6, rel=0.20)
     assert "behaves like -" in (out / "report.md").read_text()
+    # no offered effect may be taken for it: the residual stays above its floor
+    assert diagnosis.verdict != "explained" and not diagnosis.adequate
+    assert diagnosis.remaining_over_floor > 2.0
+
+
+class LeverDrag(LeafSystem):
+    """Truth-only effect, outside the library: a retarding force -c S_b v on the deck while
+    the lever is pulled (a foot dragged on the rear fender as the rider brakes)."""
+
+    def __init__(self, plant, c_Nspm):
+        super().__init__()
+        self._c = c_Nspm
+        self._iv = plant.GetJointByName("deck_x").velocity_start()
+        self._vx = plant.num_positions() + self._iv
+        self._nv = plant.num_velocities()
+        self._state = self.DeclareVectorInputPort("plant_state", plant.num_multibody_states())
+        self._commands = self.DeclareVectorInputPort("commands", 2)
+        self.DeclareVectorOutputPort("generalized_force", self._nv, self._calc)
+
+    def _calc(self, context, output):
+        tau = np.zeros(self._nv)
+        brake = self._commands.Eval(context)[1]
+        tau[self._iv] = -self._c * brake * self._state.Eval(context)[self._vx]
+        output.SetFromVector(tau)
+
+
+def lever_drag(builder, plant, systems):
+    """Rig hook: 5 N s/m, 35 N at 7 m/s with the lever fully pulled (the size of the library's
+    drag at 0.6 m^2, 18 N, or a 2 % grade, 17 N)."""
+    drag = builder.AddSystem(LeverDrag(plant, 5.0))
+    builder.Connect(plant.get_state_output_port(), drag.get_input_port(0))
+    builder.Connect(systems["driver"].get_output_port(), drag.get_input_port(1))
+    builder.Connect(drag.get_output_port(), plant.get_applied_generalized_force_input_port())
+
+
+def test_truth_only_effect_is_not_explained_by_a_library_effect(tmp_path_factory):
+    """An effect no library file describes, acting only while the lever is pulled: a road
+    grade, drag or rolling resistance fitted on the braking window is refuted by the phases
+    before it (standstill, acceleration, cruise), and the verdict says a residual remains."""
+    data = controlled_rig(short(), tmp_path_factory.mktemp("data"), extra_systems=(lever_drag,))
+    out = tmp_path_factory.mktemp("report")
+    diagnosis = diagnose(
+        data, out, model=short(), candidates=CANDIDATES, progress=False, workers=2, max_effects=1
+    )
+    assert diagnosis.verdict != "explained" and not diagnosis.adequate
+    assert diagnosis.remaining_over_floor > 2.0
+    assert "road_grade" not in diagnosis.chosen
+    refuted = {r["effect"]: r for r in diagnosis.rejected if r["reason"] == "refuted"}
+    assert "road_grade" in refuted, diagnosis.rejected
+    assert (
+        "standstill" in refuted["road_grade"]["detail"]
+        or "cruise" in (refuted["road_grade"]["detail"])
+    )
+    verdict = json.loads((out / "verdict.json").read_text())
+    assert verdict["verdict"] == diagnosis.verdict and verdict["adequate"] is False
+    assert verdict["worst_phase"] == "braking"  # where the lever-gated force acts

@@ -35,8 +35,10 @@ from scooter_drake.diagnosis.attribution import (
     rank_candidates,
     refine_onsets,
 )
+from scooter_drake.diagnosis.evidence import Evidence, with_values
 from scooter_drake.diagnosis.report_writer import error_table as error_table  # re-exported
 from scooter_drake.diagnosis.report_writer import write_report
+from scooter_drake.diagnosis.verdict import MIN_SAMPLES
 from scooter_drake.effects import default_candidates
 from scooter_drake.evaluation.prepared import prepare_run
 from scooter_drake.evaluation.validation import compare, simulate_levels
@@ -68,6 +70,15 @@ class Diagnosis:
     laws: list = dataclasses.field(default_factory=list)  # sindy.ResidualLaw per signal
     deletion: pd.DataFrame | None = None  # final check: does each entered effect stay?
     entered: tuple = ()  # the effects the forward steps let in (chosen: those that stayed)
+    verdict: str = "nothing_found"  # explained | partly_explained | nothing_found
+    adequate: bool = False  # the final model's whole-record residual at its floor
+    remaining_over_floor: float = float("nan")  # worst (signal, phase) RMS / floor, final
+    before_over_floor: float = float("nan")  # ... of the base model
+    worst: tuple = ("", "")  # (signal, phase) of the final model's worst cell
+    record_before: pd.DataFrame | None = None  # whole-record residuals per signal and phase
+    record_after: pd.DataFrame | None = None
+    rejected: list = dataclasses.field(default_factory=list)  # refuted / implausible candidates
+    model_choice: str = ""  # which model was diagnosed, and why
 
 
 def _split(runs, fit_levels):
@@ -136,12 +147,22 @@ def _onsets_measured(raw, onset: str) -> bool:
     return onset == "metadata" or (onset == "auto" and have)
 
 
-def _with_values(config: SimulationConfig, result) -> SimulationConfig:
-    out = copy.deepcopy(config)
-    for name, value in zip(result.names, result.x, strict=True):
-        effect, parameter = name.split(".", 1)
-        out.effects.setdefault(effect, {})[parameter] = float(value)
-    return out
+def choose_model(raw, model: SimulationConfig | None) -> tuple[SimulationConfig, str]:
+    """The model to diagnose and why: the one given, else the rider the signals can test."""
+    if model is not None:
+        return model, "the model given (--model)"
+    body = sorted({c for r in raw for c in r.data.columns if c.startswith("gyro_")})
+    if body:
+        from scooter_drake.tuning.workflow import load_model
+
+        return load_model(None), (
+            f"the anatomical rider with the default parameters: the data set has body signals "
+            f"({', '.join(body[:3])}{', ...' if len(body) > 3 else ''})"
+        )
+    return SimulationConfig(), (
+        "the lumped rider (one rigid body on the deck) with the default parameters: the data "
+        "set has no body signal (gyro_*), so nothing in it can test a rider's joints"
+    )
 
 
 @dataclasses.dataclass
@@ -158,9 +179,8 @@ class _Campaign:
     speed_factor: dict | None  # run_id -> measured / model cruise speed (match_speeds)
 
 
-def _prepare_campaign(dataset, model, signals, fit_levels, onset, match_speeds) -> _Campaign:
-    """Read and prepare the runs, split them, align detected onsets, match cruise speeds."""
-    raw = read_dataset(dataset)
+def _prepare_campaign(raw, model, signals, fit_levels, onset, match_speeds) -> _Campaign:
+    """Prepare the runs as read, split them, align detected onsets, match cruise speeds."""
     measured_onsets = _onsets_measured(raw, onset)
     present = [s for s in signals if all(s in r.data for r in raw)]
     runs = [
@@ -195,10 +215,20 @@ class _Selection:
 
 
 def _forward_selection(
-    model, campaign: _Campaign, candidates, *, max_effects, workers, max_evaluations, progress
+    model,
+    campaign: _Campaign,
+    candidates,
+    evidence: Evidence,
+    *,
+    max_effects,
+    workers,
+    max_evaluations,
+    progress,
 ) -> tuple[_Selection, dict]:
     """Add the best significant candidate, rank the rest on top of it, up to ``max_effects``.
 
+    Of the candidates that enter a step, the best-ranked one that the whole record does not
+    refute and whose fitted values are plausible is added (:class:`Evidence`).
     Returns the selection (before its final check) and the fitted result of each effect added.
     """
     remaining = list(candidates or default_candidates())
@@ -221,14 +251,18 @@ def _forward_selection(
         )
         scores = scores or round_scores  # the base model's scores (first round)
         tables.append(table)
-        entering = table[table.enters]
-        if not len(entering):
+        name = None
+        for candidate in table[table.enters]["effect"]:
+            accepted = evidence.check(candidate, results[candidate], augmented)
+            remaining.remove(candidate)  # a rejected candidate is not offered again
+            if accepted is not None:
+                name, evidence.current = candidate, accepted
+                break
+        if name is None:
             break
-        name = entering.iloc[0]["effect"]
         chosen.append(name)
-        remaining.remove(name)
         results_of[name] = results[name]
-        augmented = _with_values(augmented, results[name])
+        augmented = with_values(augmented, results[name])
     return _Selection(tables, chosen, augmented, scores), results_of
 
 
@@ -253,7 +287,7 @@ def _final_check(model, selection: _Selection, results_of, campaign: _Campaign, 
         joint = _joint_refit(model, kept, selection.augmented, campaign, max_evaluations)
     selection.joint, selection.deletion, selection.entered = joint, deletion, tuple(chosen)
     selection.chosen = kept
-    selection.augmented = _with_values(model, joint) if kept else copy.deepcopy(model)
+    selection.augmented = with_values(model, joint) if kept else copy.deepcopy(model)
 
 
 def _before_after(model, selection: _Selection, campaign: _Campaign):
@@ -280,7 +314,7 @@ def diagnose(
     dataset,
     out_dir,
     *,
-    model: SimulationConfig,
+    model: SimulationConfig | None = None,
     fit_levels=("heavy",),
     candidates=None,
     signals=DEFAULT_SIGNALS,
@@ -310,24 +344,44 @@ def diagnose(
         raise FileExistsError(f"{out_dir / 'report.md'} exists: choose another folder")
     if max_effects < 1:
         raise ValueError(f"max_effects = {max_effects}: must be >= 1")
-    campaign = _prepare_campaign(dataset, model, signals, fit_levels, onset, match_speeds)
+    raw = read_dataset(dataset)
+    model, model_choice = choose_model(raw, model)
+    campaign = _prepare_campaign(raw, model, signals, fit_levels, onset, match_speeds)
+    c = campaign
+    evidence = Evidence.of(model, c.runs, c.signals, c.noise, c.speed_factor)
     selection, results_of = _forward_selection(
         model,
         campaign,
         candidates,
+        evidence,
         max_effects=max_effects,
         workers=workers,
         max_evaluations=max_evaluations,
         progress=progress,
     )
     _final_check(model, selection, results_of, campaign, max_evaluations)
-    chosen, augmented = selection.chosen, selection.augmented
-    base_fit, base_held = selection.scores
     paper_runs, cost_signals, before, after = _before_after(model, selection, campaign)
+    diagnosis = _diagnosis_of(model, selection, campaign, evidence, before, after)
+    diagnosis.model_choice = model_choice
+    diagnosis.wall_time_s = time.perf_counter() - start
+    base_fit, base_held = selection.scores
+    fit, held = campaign.fit, campaign.held
+    write_report(diagnosis, out_dir, fit, held, base_fit, base_held, paper_runs, cost_signals)
+    return diagnosis
+
+
+def _diagnosis_of(model, selection: _Selection, campaign: _Campaign, evidence, before, after):
+    """The :class:`Diagnosis` of a finished selection: the verdict on the whole record, the
+    residual analysis of the base model, the error before and after."""
+    chosen, augmented = selection.chosen, selection.augmented
+    verdict, adequate, remaining, worst_signal, worst_phase, after_table = evidence.verdict(
+        chosen, augmented
+    )
     residual_summary, sparse_terms, laws = _residual_analysis(
         model, campaign.runs, campaign.signals
     )
-    diagnosis = Diagnosis(
+    judged = evidence.before[evidence.before.n >= MIN_SAMPLES]
+    return Diagnosis(
         table=selection.tables[0],
         chosen=tuple(chosen),
         augmented=augmented,
@@ -335,7 +389,7 @@ def diagnose(
         after=after,
         residual_summary=residual_summary,
         sparse_terms=sparse_terms,
-        wall_time_s=time.perf_counter() - start,
+        wall_time_s=0.0,
         tables=selection.tables,
         joint=selection.joint if len(chosen) > 1 else None,
         deletion=selection.deletion,
@@ -344,10 +398,15 @@ def diagnose(
             "measured (metadata t_brake_s)" if campaign.measured_onsets else "detected and refined"
         ),
         laws=laws,
+        verdict=verdict,
+        adequate=adequate,
+        remaining_over_floor=remaining,
+        before_over_floor=float(judged.ratio.max()) if len(judged) else float("nan"),
+        worst=(worst_signal, worst_phase),
+        record_before=evidence.before,
+        record_after=after_table,
+        rejected=evidence.rejected,
     )
-    fit, held = campaign.fit, campaign.held
-    write_report(diagnosis, out_dir, fit, held, base_fit, base_held, paper_runs, cost_signals)
-    return diagnosis
 
 
 def _joint_refit(model, chosen, augmented, campaign: _Campaign, max_evaluations):

@@ -4,11 +4,15 @@
 ``candidates.csv``, ``errors_before_after.csv`` (:func:`error_table`),
 ``residual_structure.csv``, ``sparse_regression.csv``, ``residual_laws.csv`` (when the analysis
 gave them), ``augmented.yaml`` (loadable by ``simulate``/``tune``/``validate``),
-``residuals_before_after.png`` and ``report.md``.
+``residuals_before_after.png``, ``record_residuals.csv`` (the whole-record residual per signal
+and phase, before and after, against its floor), ``verdict.json`` (:func:`verdict_record`) and
+``report.md``, which opens with the verdict.
 """
 
 from __future__ import annotations
 
+import json
+import math
 from typing import TYPE_CHECKING
 
 import matplotlib.pyplot as plt
@@ -16,6 +20,7 @@ import numpy as np
 import pandas as pd
 
 from scooter_drake.config import dump_config
+from scooter_drake.diagnosis.verdict import ADEQUATE_RATIO
 from scooter_drake.io import atomic_write, write_frame
 from scooter_drake.schema import level_name
 from scooter_drake.viz import save_figure
@@ -90,7 +95,11 @@ def write_report(
         d.before["simulated"], d.after["simulated"], paper_runs, t_b, cost_signals,
         out_dir / "residuals_before_after.png",
     )  # fmt: skip
+    with atomic_write(out_dir / "verdict.json") as handle:
+        json.dump(verdict_record(d, errors), handle, indent=2)
+        handle.write("\n")
     lines = [
+        *_verdict_lines(d),
         *_summary_lines(d, fit, held, fit_levels, base_fit, base_held),
         *_candidate_lines(d),
         *_conclusion_lines(d, errors),
@@ -110,6 +119,102 @@ def _write_tables(d: Diagnosis, out_dir, errors: pd.DataFrame) -> None:
         write_frame(d.sparse_terms, out_dir / "sparse_regression.csv")
     if d.laws:
         write_frame(_law_table(d.laws), out_dir / "residual_laws.csv")
+    if d.record_before is not None:
+        record = d.record_before.assign(model="before")
+        if d.record_after is not None:
+            record = pd.concat([record, d.record_after.assign(model="after")], ignore_index=True)
+        write_frame(record, out_dir / "record_residuals.csv")
+
+
+def _number(value) -> float | None:
+    """A JSON number (None for NaN or infinity)."""
+    value = float(value)
+    return value if math.isfinite(value) else None
+
+
+def verdict_record(d: Diagnosis, errors: pd.DataFrame) -> dict:
+    """The machine-readable verdict (``verdict.json``): verdict, adequacy, chosen effects with
+    their fitted values, the remaining residual over its floor, the candidates rejected, the
+    residual laws and the Eq. 4-9 error before and after per level."""
+    chosen = [
+        {"effect": name, "parameters": {k: float(v) for k, v in d.augmented.effects[name].items()}}
+        for name in d.chosen
+    ]
+    laws = [
+        {
+            "target": law.target,
+            "unit": law.unit,
+            "terms": list(law.terms),
+            "coefficients": [float(law.coef[t]) for t in law.terms],
+            "significant": bool(law.significant),
+            "interpretation": law.describe(),
+        }
+        for law in d.laws
+    ]
+    error = {}
+    for row in errors.to_dict("records"):
+        level = error.setdefault(row["level"], {"runs": row["runs"]})
+        level[f"eq4_9_total_{row['model']}"] = _number(row["Eq. 4-9 total"])
+    return {
+        "verdict": d.verdict,
+        "adequate": bool(d.adequate),
+        "chosen": chosen,
+        "remaining_residual_over_floor": _number(d.remaining_over_floor),
+        "residual_over_floor_before": _number(d.before_over_floor),
+        "worst_signal": d.worst[0],
+        "worst_phase": d.worst[1],
+        "rejected": list(d.rejected),
+        "laws": laws,
+        "error_by_level": error,
+        "model": d.model_choice,
+    }
+
+
+def _verdict_lines(d: Diagnosis) -> list[str]:
+    """The report's opening: the verdict in words, and the evidence it rests on."""
+    ratio, (signal, phase) = d.remaining_over_floor, d.worst
+    where = f"{signal} in the {phase}" if signal else "no phase with enough samples"
+    chosen = " + ".join(d.chosen)
+    if d.verdict == "explained":
+        text = (
+            f"**Verdict: explained** by {chosen}: the augmented model's whole-record residual is "
+            f"at its floor (worst: {where}, {ratio:.2f} x the floor)."
+        )
+    elif d.verdict == "partly_explained":
+        text = (
+            f"**Verdict: partly explained.** {chosen} explains part of the residual, but the "
+            f"augmented model is still {ratio:.1f} x its floor ({where}): an effect outside "
+            "the library remains."
+        )
+    elif d.adequate:
+        text = (
+            "**Verdict: nothing found.** No candidate is significant, and none is needed: the "
+            f"model's whole-record residual is at its floor (worst: {where}, {ratio:.2f} x)."
+        )
+    else:
+        text = (
+            "**Verdict: nothing found in the library.** No library effect explains the "
+            f"residual, which is {ratio:.1f} x its floor ({where}): something the library does "
+            "not hold is missing."
+        )
+    lines = ["# Diagnosis: what is the model missing?", "", text, ""]
+    lines += [
+        f"Model diagnosed: {d.model_choice}.",
+        "",
+        f"Floor: the larger of each run's sensor noise and the scatter between repetitions; "
+        f"adequate when every signal and phase of the whole record is within "
+        f"{ADEQUATE_RATIO:g} x its floor (base model: {d.before_over_floor:.2f} x).",
+        "",
+    ]
+    for r in d.rejected:
+        lines.append(f"- {r['effect']} rejected, {r['reason']}: {r['detail']}.")
+    if d.rejected:
+        lines.append("")
+    if d.record_after is not None and not d.adequate:
+        above = d.record_after[(d.record_after.ratio > ADEQUATE_RATIO)]
+        cells = ", ".join(f"{r.signal} {r.phase} ({r.ratio:.1f} x)" for r in above.itertuples())
+        lines += [f"Where the residual stays above its floor: {cells}.", ""]
+    return lines
 
 
 def _law_table(laws) -> pd.DataFrame:
@@ -134,9 +239,9 @@ def _law_table(laws) -> pd.DataFrame:
 
 
 def _summary_lines(d: Diagnosis, fit, held, fit_levels, base_fit, base_held) -> list[str]:
-    """Title, runs, wall time, the base model's weighted residual and the onsets."""
+    """Runs, wall time, the base model's weighted residual and the onsets."""
     return [
-        "# Diagnosis: what is the model missing?",
+        "## Data and base model",
         "",
         f"{len(fit)} fitting run(s) ({', '.join(sorted(fit_levels))}), {len(held)} held-out; "
         f"wall time {d.wall_time_s:.0f} s.",
@@ -193,7 +298,7 @@ def _candidate_lines(d: Diagnosis) -> list[str]:
 def _conclusion_lines(d: Diagnosis, errors: pd.DataFrame) -> list[str]:
     """The effects chosen, the error table before and after, where the outputs are."""
     return [
-        f"**Chosen: {' + '.join(d.chosen)}**"
+        f"**Chosen: {' + '.join(d.chosen)}** (verdict: {d.verdict.replace('_', ' ')})"
         if d.chosen
         else "**No candidate is significant**: "
         "nothing the library holds is missing at this noise level.",

@@ -54,7 +54,20 @@ class AeroDragForce(LeafSystem):
 class AeroDrag(Effect):
     name = "aero_drag"
     description = "aerodynamic drag of scooter and rider, -1/2 rho CdA v|v| at the rider's CoM"
-    parameters = (EffectParameter("cda_m2", "m^2", 0.0, 1.5, 0.0, "drag area Cd * A"),)
+    parameters = (
+        EffectParameter(
+            "cda_m2",
+            "m^2",
+            0.0,
+            1.5,
+            0.0,
+            "drag area Cd * A",
+            plausible=(0.3, 1.0),
+            source="standing rider on an e-scooter: C_d A about 0.5-0.7 m^2 (upright cyclists "
+            "0.5-0.7 m^2, Wilson, Bicycling Science, 2004, ch. 5); 0.3-1.0 allows for clothing, "
+            "posture and the scooter",
+        ),
+    )
     signals = ("ax_deck_mps2", "omega_front_radps", "omega_rear_radps")
 
     def spatial_forces(self, build, values):

@@ -31,7 +31,13 @@ class BuildContext:
 
 @dataclasses.dataclass(frozen=True)
 class EffectParameter:
-    """One bounded parameter of an effect. ``neutral`` is the value at which it does nothing."""
+    """One bounded parameter of an effect. ``neutral`` is the value at which it does nothing.
+
+    ``lower``/``upper`` bound the search; ``plausible`` is the range a physical value of this
+    kind has in the field (an e-scooter and a standing rider), with ``source`` saying where it
+    comes from. A fit outside it is reported as implausible and is not chosen by the diagnosis;
+    without a stated range, the search bounds are the plausible range.
+    """
 
     name: str
     unit: str
@@ -39,12 +45,28 @@ class EffectParameter:
     upper: float
     neutral: float = 0.0
     description: str = ""
+    plausible: tuple[float, float] | None = None
+    source: str = ""
 
     def __post_init__(self):
         if not (
             math.isfinite(self.lower) and math.isfinite(self.upper) and self.lower < self.upper
         ):
             raise ValueError(f"effect parameter {self.name}: bounds [{self.lower}, {self.upper}]")
+        if self.plausible is not None:
+            low, high = self.plausible
+            if not (math.isfinite(low) and math.isfinite(high) and low <= high):
+                raise ValueError(f"effect parameter {self.name}: plausible range {self.plausible}")
+
+    @property
+    def plausible_range(self) -> tuple[float, float]:
+        return self.plausible if self.plausible is not None else (self.lower, self.upper)
+
+    def is_plausible(self, value: float) -> bool:
+        """True when ``value`` lies in the plausible range (a neutral value always does)."""
+        low, high = self.plausible_range
+        tolerance = 1e-9 * max(1.0, abs(high - low))
+        return value == self.neutral or low - tolerance <= value <= high + tolerance
 
 
 class Effect:

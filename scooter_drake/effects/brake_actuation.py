@@ -74,8 +74,26 @@ class BrakeActuation(Effect):
     acts_before_onset = False  # changes nothing in the settled cruise
     description = "dead time and first-order lag of the brake torque after the lever command"
     parameters = (
-        EffectParameter("dead_time_s", "s", 0.0, 0.15, 0.0, "delay lever -> brake torque"),
-        EffectParameter("time_constant_s", "s", 0.0, 0.3, 0.0, "first-order lag time constant"),
+        EffectParameter(
+            "dead_time_s",
+            "s",
+            0.0,
+            0.15,
+            0.0,
+            "delay lever -> brake torque",
+            plausible=(0.0, 0.1),
+            source="cable or hydraulic brake: free play and pad clearance take 10-80 ms",
+        ),
+        EffectParameter(
+            "time_constant_s",
+            "s",
+            0.0,
+            0.3,
+            0.0,
+            "first-order lag time constant",
+            plausible=(0.0, 0.2),
+            source="brake pressure or cable-tension build-up: 20-150 ms",
+        ),
     )
     signals = (
         "ax_deck_mps2",

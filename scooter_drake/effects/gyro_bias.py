@@ -22,7 +22,15 @@ class GyroBias(Effect):
     acts_before_onset = False  # changes nothing in the settled cruise
     description = "constant bias of the trunk y, thigh z and shank z gyroscopes"
     parameters = tuple(
-        EffectParameter(name, "rad/s", -0.05, 0.05, 0.0, f"bias added to {column}")
+        EffectParameter(
+            name,
+            "rad/s",
+            -0.05,
+            0.05,
+            0.0,
+            f"bias added to {column}",
+            source="MEMS gyroscope bias, a few deg/s at most (the search bounds, +/-2.9 deg/s)",
+        )
         for name, column in BIASED_COLUMNS.items()
     )
     signals = tuple(BIASED_COLUMNS.values())

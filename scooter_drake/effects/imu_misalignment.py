@@ -40,7 +40,14 @@ class ImuMisalignment(Effect):
     description = "AHRS pitch misalignment: the accelerometer's x axis tilted against the deck"
     parameters = (
         EffectParameter(
-            "pitch_rad", "rad", -0.1, 0.1, 0.0, "sensor pitch about deck y, + = nose down"
+            "pitch_rad",
+            "rad",
+            -0.1,
+            0.1,
+            0.0,
+            "sensor pitch about deck y, + = nose down",
+            plausible=(-0.05, 0.05),
+            source="a logger mounted on the deck by hand: within about 3 degrees",
         ),
     )
     signals = ("ax_deck_mps2",)

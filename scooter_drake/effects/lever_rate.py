@@ -29,7 +29,14 @@ class LeverRate(Effect):
     description = "rider pulls the brake lever at one finite rate at every braking level"
     parameters = (
         EffectParameter(
-            "full_lever_time_s", "s", 0.0, 0.6, 0.0, "time a full pull (S_b 0 -> 1) takes"
+            "full_lever_time_s",
+            "s",
+            0.0,
+            0.6,
+            0.0,
+            "time a full pull (S_b 0 -> 1) takes",
+            plausible=(0.0, 0.4),
+            source="a hand squeezes a brake lever fully in 0.1-0.3 s in an emergency stop",
         ),
     )
     signals = ("ax_deck_mps2", "gyro_thigh_z_radps", "gyro_shank_z_radps")

@@ -112,7 +112,16 @@ class NeuromuscularDelay(Effect):
     acts_before_onset = False  # changes nothing in the settled cruise
     description = "reflex latency: the rider's Table 6 PD acts on the state of delay_s ago"
     parameters = (
-        EffectParameter("delay_s", "s", 0.0, 0.15, 0.0, "delay of the reflex (Table 6) PD"),
+        EffectParameter(
+            "delay_s",
+            "s",
+            0.0,
+            0.15,
+            0.0,
+            "delay of the reflex (Table 6) PD",
+            plausible=(0.02, 0.12),
+            source="short- and long-latency stretch reflexes of the leg and trunk: 30-100 ms",
+        ),
     )
     signals = ("gyro_trunk_y_radps", "gyro_thigh_z_radps", "gyro_shank_z_radps")
 

@@ -67,7 +67,17 @@ class RoadFriction(Effect):
     acts_before_onset = False  # changes nothing in the settled cruise
     description = "road friction level: the tyres' peak friction scaled (MF-Tyre LMUX)"
     parameters = (
-        EffectParameter("level", "1", 0.3, 1.2, 1.0, "peak friction relative to the tyre file"),
+        EffectParameter(
+            "level",
+            "1",
+            0.3,
+            1.2,
+            1.0,
+            "peak friction relative to the tyre file",
+            plausible=(0.3, 1.1),
+            source="dry asphalt 1.0 (the tyre file), wet asphalt 0.5-0.8, wet cobbles or dust "
+            "0.3-0.5 (Pacejka, Tire and Vehicle Dynamics, 2005, section 4.3.2)",
+        ),
     )
     signals = ("omega_rear_radps", "omega_front_radps", "ax_deck_mps2", "speed_mps")
 

@@ -70,7 +70,15 @@ class RoadGrade(Effect):
     description = "constant road slope: gravity tilted in the x-z plane, uphill positive"
     parameters = (
         EffectParameter(
-            "grade_rad", "rad", -0.1, 0.1, 0.0, "slope angle, + = road rises ahead (uphill)"
+            "grade_rad",
+            "rad",
+            -0.1,
+            0.1,
+            0.0,
+            "slope angle, + = road rises ahead (uphill)",
+            plausible=(-0.08, 0.08),
+            source="streets and cycle paths: grades up to about 8 % (design guides cap cycle "
+            "paths at 5-6 %); a test track is level within 1-2 %",
         ),
     )
     signals = ("speed_mps", "ax_deck_mps2", "omega_front_radps", "omega_rear_radps")

@@ -73,7 +73,17 @@ class RollingResistance(Effect):
     name = "rolling_resistance"
     description = "tyre rolling resistance, a moment -Crr Fz r on each wheel opposing its rolling"
     parameters = (
-        EffectParameter("crr", "1", 0.0, 0.03, 0.0, "rolling resistance coefficient Crr"),
+        EffectParameter(
+            "crr",
+            "1",
+            0.0,
+            0.03,
+            0.0,
+            "rolling resistance coefficient Crr",
+            plausible=(0.003, 0.03),
+            source="pneumatic kick-scooter tyres on asphalt 0.005-0.01, small solid tyres "
+            "0.02-0.03 (SAE J2452 style coast-down values)",
+        ),
     )
     signals = ("speed_mps", "ax_deck_mps2", "omega_front_radps", "omega_rear_radps")
 

@@ -29,7 +29,14 @@ class TimeOffset(Effect):
     description = "clock offset of the body (gyro) acquisition system against the vehicle's"
     parameters = (
         EffectParameter(
-            "offset_s", "s", -0.1, 0.1, 0.0, "t_body - t_vehicle, + = gyro signals appear late"
+            "offset_s",
+            "s",
+            -0.1,
+            0.1,
+            0.0,
+            "t_body - t_vehicle, + = gyro signals appear late",
+            plausible=(-0.05, 0.05),
+            source="two acquisition systems triggered by one pulse: latencies of 5-30 ms",
         ),
     )
     signals = ("gyro_trunk_y_radps", "gyro_thigh_z_radps", "gyro_shank_z_radps")

@@ -228,7 +228,19 @@ class TyreRelaxation(Effect):
     name = "tyre_relaxation"
     acts_before_onset = False  # changes nothing in the settled cruise
     description = "longitudinal tyre relaxation: the road force lags the slip over a rolled length"
-    parameters = (EffectParameter("sigma_m", "m", 0.0, 0.3, 0.0, "longitudinal relaxation length"),)
+    parameters = (
+        EffectParameter(
+            "sigma_m",
+            "m",
+            0.0,
+            0.3,
+            0.0,
+            "longitudinal relaxation length",
+            plausible=(0.01, 0.25),
+            source="small tyres: a few cm to 0.2 m (Pacejka, Tire and Vehicle Dynamics, 2005, "
+            "section 7.2)",
+        ),
+    )
     signals = ("ax_deck_mps2", "omega_front_radps", "omega_rear_radps", "pitch_deck_rad")
 
     def spatial_forces(self, build, values):

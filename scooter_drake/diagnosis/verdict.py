@@ -1,0 +1,258 @@
+"""The diagnosis' verdict: does the final model explain the whole record, or not?
+
+The candidates are fitted on the braking window, but the record holds more evidence: a road
+grade reads g sin(grade) on the deck accelerometer at standstill, drag and rolling resistance
+set the acceleration and the cruise speed, a gyro bias shows at standstill. Here every model is
+simulated over each run's whole record (standstill, acceleration, cruise, braking, stop), on
+the run's own onset time and lever level, and its residual is compared per signal and phase
+with two floors:
+
+* the sensor noise of the run (:class:`~scooter_drake.diagnosis.attribution.NoiseFloor`,
+  estimated on the run's own record);
+* the scatter between repetitions: at each time from the onset, the standard deviation of the
+  measured signal across the runs of one level, pooled over the phase. Run-to-run variation
+  (lever level, cruise speed, sensor biases) is what no single model can follow; this is the
+  empirical floor of what any model can explain (it contains the noise).
+
+The floor of a (run, signal, phase) is the larger of the two. The residual's level is
+``RMS(residual) / floor`` pooled over the runs (1: at the floor).
+
+* A **refutation** (model-based fault isolation: the candidate's signature must match the
+  residual's in every phase it moves, Gertler 1998, Isermann 2006): a candidate is refuted when
+  adding it raises, by more than one floor variance, the mean-square residual of a (signal,
+  phase) that is at its floor without it; the report names the phase and the signal.
+* The **adequacy test** (Ljung 1999: a model is not falsified when its residual is at the noise
+  and white): the final model is adequate when every (signal, phase) with enough samples is
+  within :data:`ADEQUATE_RATIO` of its floor.
+
+Verdicts: ``explained`` (effects chosen, the final model adequate), ``partly_explained``
+(effects chosen, but a residual above the floor remains: an effect outside the library, with
+where and in which signals it shows), ``nothing_found`` (no library effect chosen; when the
+model is not adequate either, the report says that something outside the library is missing).
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import math
+
+import numpy as np
+import pandas as pd
+
+from scooter_drake.config import SimulationConfig
+from scooter_drake.diagnosis.phases import phase_labels
+from scooter_drake.schema import TIME
+
+# Phases of the whole record, and the labels of phase_labels each one pools.
+RECORD_PHASES = {
+    "standstill": ("standstill",),
+    "acceleration": ("acceleration",),
+    "cruise": ("cruise",),
+    "braking": ("braking onset", "braking", "lock"),
+    "stop": ("stop",),
+}
+ADEQUATE_RATIO = 2.0  # residual RMS within twice its floor: at the floor
+REFUTE_FLOOR_VARIANCES = 1.0  # a candidate may not add more mean-square residual than this
+MIN_SAMPLES = 40  # (signal, phase) cells with fewer samples over all runs are not judged
+VERDICTS = ("explained", "partly_explained", "nothing_found")
+
+
+def record_config(config: SimulationConfig, run, speed_factor: float | None = None):
+    """``config`` over the whole record of ``run``: its onset time, lever level, cruise speed.
+
+    The onset moves by lengthening the acceleration phase (the motor's speed control holds the
+    cruise speed after it), as the virtual rig does for the truth.
+    """
+    out = copy.deepcopy(config)
+    out.numerics.log_period_s = out.numerics.time_step_s
+    shift = float(run.t_brake_s) - out.maneuver.t_brake_s
+    if out.maneuver.acceleration_s + shift <= out.maneuver.throttle_ramp_s:
+        raise ValueError(
+            f"run {run.run_id}: braking onset t_b = {run.t_brake_s:.3f} s is earlier than the "
+            f"model's acceleration allows ({config.maneuver.t_brake_s:.3f} s - "
+            f"{out.maneuver.acceleration_s - out.maneuver.throttle_ramp_s:.3f} s)"
+        )
+    out.maneuver.acceleration_s += shift
+    out.maneuver.braking_level = float(run.braking_level)
+    if speed_factor is not None:
+        out.powertrain.cutoff_speed_kmh *= float(speed_factor)
+    return out
+
+
+def simulate_records(config: SimulationConfig, runs, speed_factor: dict | None = None) -> dict:
+    """The whole-record simulation of ``config`` for each run, by run id (never raises on a
+    diverging model: a diverged run's frame is None)."""
+    from scooter_drake.simulate import SimulationDivergedError, simulate
+
+    frames = {}
+    for run in runs:
+        factor = (speed_factor or {}).get(run.run_id)
+        try:
+            frames[run.run_id] = simulate(record_config(config, run, factor))
+        except SimulationDivergedError:
+            frames[run.run_id] = None
+    return frames
+
+
+def _measured_labels(frame: pd.DataFrame, t_b: float, times: np.ndarray) -> np.ndarray:
+    """Whole-record phase of each measured sample time, from the simulated ``frame``."""
+    labels = phase_labels(frame, t_b).astype(str).to_numpy()
+    index = np.clip(np.searchsorted(frame[TIME].to_numpy(), times), 0, len(labels) - 1)
+    grouped = np.full(len(times), "", dtype=object)
+    for phase, members in RECORD_PHASES.items():
+        grouped[np.isin(labels[index], members)] = phase
+    return grouped
+
+
+def phase_frames(base_frames: dict, runs) -> dict:
+    """Per run id: the record phase of every measured sample (from the base model's run)."""
+    out = {}
+    for run in runs:
+        frame = base_frames.get(run.run_id)
+        if frame is None:
+            raise ValueError(f"run {run.run_id}: the base model diverges over the whole record")
+        times = run.data[TIME].to_numpy()
+        out[run.run_id] = _measured_labels(frame, float(run.t_brake_s), times)
+    return out
+
+
+def scatter_floor(runs, signals, phases: dict, grid_step_s: float = 0.005) -> dict:
+    """(level, signal, phase) -> the standard deviation across the runs of one level of the
+    measured signal, at equal time from the onset, pooled (RMS) over the phase."""
+    out = {}
+    by_level: dict = {}
+    for run in runs:
+        by_level.setdefault(run.braking_level, []).append(run)
+    for level, group in by_level.items():
+        if len(group) < 2:
+            continue
+        start = max(float(r.data[TIME].iloc[0] - r.t_brake_s) for r in group)
+        end = min(float(r.data[TIME].iloc[-1] - r.t_brake_s) for r in group)
+        grid = np.arange(start, end, grid_step_s)
+        first = group[0]
+        label_of = phases[first.run_id]
+        t_first = first.data[TIME].to_numpy() - first.t_brake_s
+        index = np.clip(np.searchsorted(t_first, grid), 0, len(label_of) - 1)
+        grid_phase = label_of[index]
+        for signal in signals:
+            values = np.array(
+                [np.interp(grid, r.data[TIME] - r.t_brake_s, r.data[signal]) for r in group]
+            )
+            sd = values.std(axis=0, ddof=1)
+            for phase in RECORD_PHASES:
+                cell = grid_phase == phase
+                if cell.sum() >= 2:
+                    out[(level, signal, phase)] = float(math.sqrt(np.mean(sd[cell] ** 2)))
+    return out
+
+
+@dataclasses.dataclass
+class Floors:
+    """The floors of a campaign (see the module docstring) and its runs' record phases."""
+
+    noise: object  # NoiseFloor
+    scatter: dict  # (level, signal, phase) -> sd
+    phases: dict  # run_id -> phase label per measured sample
+
+    def of(self, run, signal: str, phase: str) -> float:
+        noise = self.noise.sd.get((run.run_id, signal), 0.0)
+        return max(noise, self.scatter.get((run.braking_level, signal, phase), 0.0))
+
+
+def make_floors(base_frames: dict, runs, signals, noise) -> Floors:
+    phases = phase_frames(base_frames, runs)
+    return Floors(noise, scatter_floor(runs, signals, phases), phases)
+
+
+def record_residuals(frames: dict, runs, signals, floors: Floors) -> pd.DataFrame:
+    """Per signal and phase, pooled over the runs: samples ``n``, mean-square residual ``ms``,
+    mean-square floor ``floor_ms`` and ``ratio`` = sqrt(ms / floor_ms). A run whose frame is None
+    (diverged) scores an infinite residual."""
+    cells: dict = {}
+    for run in runs:
+        frame = frames.get(run.run_id)
+        labels = floors.phases[run.run_id]
+        times = run.data[TIME].to_numpy()
+        for signal in signals:
+            if signal not in run.data or (frame is not None and signal not in frame):
+                continue
+            measured = run.data[signal].to_numpy()
+            if frame is None:
+                residual = np.full(len(times), np.inf)
+            else:
+                residual = measured - np.interp(times, frame[TIME], frame[signal])
+            for phase in RECORD_PHASES:
+                mask = labels == phase
+                if not mask.any():
+                    continue
+                cell = cells.setdefault((signal, phase), [0, 0.0, 0.0])
+                floor = floors.of(run, signal, phase)
+                cell[0] += int(mask.sum())
+                cell[1] += float(np.sum(residual[mask] ** 2))
+                cell[2] += floor**2 * int(mask.sum())
+    rows = [
+        {
+            "signal": signal,
+            "phase": phase,
+            "n": n,
+            "ms": ss / n,
+            "floor_ms": fs / n,
+            "ratio": math.sqrt(ss / fs) if fs > 0 else math.inf,
+        }
+        for (signal, phase), (n, ss, fs) in cells.items()
+    ]
+    return pd.DataFrame(rows, columns=["signal", "phase", "n", "ms", "floor_ms", "ratio"])
+
+
+def refutation(with_effect: pd.DataFrame, without: pd.DataFrame) -> pd.DataFrame:
+    """The (signal, phase) cells that refute an effect: the model without it is at the floor
+    there, and adding it raised the mean-square residual by more than
+    :data:`REFUTE_FLOOR_VARIANCES` floor variances (empty: not refuted).
+
+    Only cells at the floor can refute: there the data show no effect, so an effect that moves
+    them predicts what is not there (its signature does not match). Where the residual is
+    already above its floor, another missing effect is at work, and a candidate fitted
+    without it may make that cell worse or better: no evidence either way."""
+    joined = with_effect.merge(without, on=["signal", "phase"], suffixes=("", "_without"))
+    joined = joined[(joined.n >= MIN_SAMPLES) & (joined.ratio_without <= ADEQUATE_RATIO)]
+    rise = (joined.ms - joined.ms_without) / joined.floor_ms
+    joined = joined.assign(rise_in_floor_variances=rise)
+    worse = joined[rise > REFUTE_FLOOR_VARIANCES]
+    return worse[["signal", "phase", "ratio_without", "ratio", "rise_in_floor_variances"]]
+
+
+def worst_cell(table: pd.DataFrame) -> tuple[float, str, str]:
+    """(ratio, signal, phase) of the judged cell furthest above its floor."""
+    judged = table[table.n >= MIN_SAMPLES]
+    if not len(judged):
+        return math.nan, "", ""
+    row = judged.loc[judged.ratio.idxmax()]
+    return float(row.ratio), str(row.signal), str(row.phase)
+
+
+def implausible_values(result) -> list[str]:
+    """The fitted parameters of a candidate outside their plausible range, as text."""
+    from scooter_drake.effects import registry
+
+    known = registry()
+    out = []
+    for name, value in zip(result.names, result.x, strict=True):
+        effect, parameter = name.split(".", 1)
+        (spec,) = [p for p in known[effect].parameters if p.name == parameter]
+        if not spec.is_plausible(float(value)):
+            low, high = spec.plausible_range
+            out.append(
+                f"{name} = {value:.4g} {spec.unit} outside its plausible range "
+                f"[{low:g}, {high:g}] {spec.unit} ({spec.source or 'search bounds'})"
+            )
+    return out
+
+
+def verdict_of(chosen, after: pd.DataFrame) -> tuple[str, bool, float, str, str]:
+    """(verdict, adequate, remaining residual over floor, worst signal, worst phase)."""
+    ratio, signal, phase = worst_cell(after)
+    adequate = bool(math.isfinite(ratio) and ratio <= ADEQUATE_RATIO)
+    if not chosen:
+        return "nothing_found", adequate, ratio, signal, phase
+    return ("explained" if adequate else "partly_explained"), adequate, ratio, signal, phase
