@@ -174,3 +174,19 @@ def test_only_cells_at_their_floor_can_refute():
         model_frames(runs, {"braking": 0.5, "cruise": 0.2}), runs, ["ax_deck_mps2"], floors
     )
     assert list(refutation(worse_elsewhere, missing).phase) == ["cruise"]
+
+
+def test_the_model_follows_the_signals_present():
+    """Without a model: no body signal -> the lumped rider; gyro channels -> the anatomical."""
+    from types import SimpleNamespace
+
+    from scooter_drake.diagnosis.report import choose_model
+
+    vehicle = SimpleNamespace(data=pd.DataFrame(columns=["time_s", "ax_deck_mps2"]))
+    body = SimpleNamespace(data=pd.DataFrame(columns=["time_s", "gyro_trunk_y_radps"]))
+    model, why = choose_model([vehicle], None)
+    assert model.model.rider == "lumped" and "no body signal" in why
+    model, why = choose_model([vehicle, body], None)
+    assert model.model.rider == "anatomical" and "gyro_trunk_y_radps" in why
+    given = choose_model([body], model)
+    assert given[0] is model and "given" in given[1]
