@@ -107,6 +107,7 @@ class ModelEvaluator:
         # (cruise key, lead) -> SavedState; picklable, travels along; evaluators of one data set
         # may share it (the key says which model and lead a state is of).
         self.cruise_states: dict = {}
+        self._base_keys: dict = {}  # case -> its key in cruise_states (cruise_from_base)
 
     def config_at(self, x) -> SimulationConfig:
         """The model at ``x`` (a deep copy; the base is never modified)."""
@@ -116,9 +117,14 @@ class ModelEvaluator:
 
     def cruise(self, config: SimulationConfig, case: Case) -> SavedState:
         """The cruise state ``case`` restarts from, for the model ``config``."""
+        known = self._base_keys.get(case) if self.cruise_from_base else None
+        if known in self.cruise_states:  # the hot path: no YAML dump of the config
+            return self.cruise_states[known]
         source = (self.cruise_base or self.base) if self.cruise_from_base else config
         source = case_config(source, case)
         key = (cruise_key(source), self.lead_s)
+        if self.cruise_from_base:
+            self._base_keys[case] = key
         if key not in self.cruise_states:
             self.cruise_states[key] = cruise_state(
                 source, lead_s=self.lead_s, extra_systems=self.extra_systems
@@ -129,7 +135,9 @@ class ModelEvaluator:
         """Restart ``cases`` (default all) from ``saved`` (e.g. a state computed elsewhere)."""
         for case in self.cases if cases is None else cases:
             source = case_config(self.cruise_base or self.base, case)
-            self.cruise_states[(cruise_key(source), self.lead_s)] = saved
+            key = (cruise_key(source), self.lead_s)
+            self.cruise_states[key] = saved
+            self._base_keys[case] = key
 
     def prepare(self, cases=None) -> ModelEvaluator:
         """Compute the shared cruise states of ``cases`` (default all) here, once."""
