@@ -146,8 +146,10 @@ def _add_diagnose(sub) -> None:
     )
     diagnose.add_argument(
         "--match-speeds",
-        action="store_true",
-        help="set the model's cruise speed per run to the measured one (scattered campaigns)",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="fit the cruise speed per run as a nuisance: the model's cut-off scaled so that it "
+        "cruises at the run's measured speed, with each candidate on (default on)",
     )
     diagnose.add_argument("--overwrite", action="store_true", help="replace an existing report")
 

@@ -15,22 +15,12 @@ three candidates to keep the default run short; the drag + brake pair is offered
 (``-m slow``).
 """
 
-import dataclasses
 import json
 
-import numpy as np
 import pytest
-from pydrake.systems.framework import LeafSystem
+from truth_rigs import braking_drag, controlled_rig, lever_drag, short, viscous
 
-from scooter_drake.config import SimulationConfig
 from scooter_drake.diagnosis.report import diagnose
-from scooter_drake.runs.rig import RigConfig, run_rig
-from scooter_drake.runs.sensors import (
-    RunVariation,
-    SensorConfig,
-    ahrs_accelerometer,
-    opal_gyroscope,
-)
 
 CANDIDATES = ["aero_drag", "rolling_resistance", "road_grade", "brake_actuation", "road_friction"]
 DRAG = {"aero_drag": {"cda_m2": 0.6}}  # standing rider + scooter: C_d A 0.5-0.7 m^2
@@ -43,26 +33,6 @@ CASES = {
     "friction": {"road_friction": {"level": 0.7}},  # a wet road (WET below)
 }
 SLOW = ("brake", "rolling", "grade", "friction")  # the pair test finds the brake lag too
-
-
-def short():
-    config = SimulationConfig()
-    config.maneuver.standstill_s = 2.0
-    config.maneuver.throttle_ramp_s = 2.0
-    config.maneuver.acceleration_s = 10.0
-    config.maneuver.braking_s = 3.0
-    return config
-
-
-def controlled_rig(truth, folder, extra_systems=()):
-    sensors = SensorConfig(
-        accelerometer=dataclasses.replace(ahrs_accelerometer(), bias=0.0, bias_sd=0.0),
-        gyroscope=dataclasses.replace(opal_gyroscope(), bias=0.0, bias_sd=0.0),
-    )
-    variation = RunVariation(braking_level_sd=0.0, initial_speed_sd_mps=0.0)
-    rig = RigConfig(truth=truth, repetitions=1, seed=11, sensors=sensors, variation=variation)
-    run_rig(rig, folder, progress=False, extra_systems=extra_systems)
-    return folder
 
 
 def run_case(tmp_path_factory, effects, candidates=CANDIDATES, **kwargs):
@@ -190,45 +160,42 @@ def test_effect_left_out_of_the_library_shows_its_form(tmp_path_factory):
     assert diagnosis.remaining_over_floor > 2.0
 
 
-class LeverDrag(LeafSystem):
-    """Truth-only effect, outside the library: a retarding force -c S_b v on the deck while
-    the lever is pulled (a foot dragged on the rear fender as the rider brakes)."""
-
-    def __init__(self, plant, c_Nspm):
-        super().__init__()
-        self._c = c_Nspm
-        self._iv = plant.GetJointByName("deck_x").velocity_start()
-        self._vx = plant.num_positions() + self._iv
-        self._nv = plant.num_velocities()
-        self._state = self.DeclareVectorInputPort("plant_state", plant.num_multibody_states())
-        self._commands = self.DeclareVectorInputPort("commands", 2)
-        self.DeclareVectorOutputPort("generalized_force", self._nv, self._calc)
-
-    def _calc(self, context, output):
-        tau = np.zeros(self._nv)
-        brake = self._commands.Eval(context)[1]
-        tau[self._iv] = -self._c * brake * self._state.Eval(context)[self._vx]
-        output.SetFromVector(tau)
+def truth_only_case(tmp_path_factory, hook):
+    data = controlled_rig(short(), tmp_path_factory.mktemp("data"), extra_systems=(hook,))
+    out = tmp_path_factory.mktemp("report")
+    diagnosis = diagnose(
+        data, out, model=short(), candidates=CANDIDATES, progress=False, workers=2, max_effects=1
+    )
+    return diagnosis, json.loads((out / "verdict.json").read_text())
 
 
-def lever_drag(builder, plant, systems):
-    """Rig hook: 5 N s/m, 35 N at 7 m/s with the lever fully pulled (the size of the library's
-    drag at 0.6 m^2, 18 N, or a 2 % grade, 17 N)."""
-    drag = builder.AddSystem(LeverDrag(plant, 5.0))
-    builder.Connect(plant.get_state_output_port(), drag.get_input_port(0))
-    builder.Connect(systems["driver"].get_output_port(), drag.get_input_port(1))
-    builder.Connect(drag.get_output_port(), plant.get_applied_generalized_force_input_port())
+def assert_law_closes(verdict, terms, coefficient):
+    """A significant force law of the right terms and size, and the loop closed on it."""
+    (force,) = [law for law in verdict["laws"] if law["target"].startswith("the longitudinal")]
+    assert force["significant"] and force["terms"] == list(terms), force
+    assert force["coefficients"][0] == pytest.approx(coefficient, rel=0.30)
+    loop = verdict["law_effect"]
+    assert loop["closed"] and loop["terms"] == list(terms), loop
+    assert loop["fit_error_drop_percent"] >= 50.0 and loop["held_out_error_drop_percent"] >= 50.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("hook", "terms", "coefficient"),
+    [(viscous, ("v",), -3.0), (braking_drag, ("brake*v^2",), -0.5)],
+    ids=["viscous", "braking_drag"],
+)
+def test_more_truth_only_effects(tmp_path_factory, hook, terms, coefficient):
+    diagnosis, verdict = truth_only_case(tmp_path_factory, hook)
+    assert diagnosis.verdict != "explained" and not diagnosis.adequate, diagnosis.chosen
+    assert_law_closes(verdict, terms, coefficient)
 
 
 def test_truth_only_effect_is_not_explained_by_a_library_effect(tmp_path_factory):
     """An effect no library file describes, acting only while the lever is pulled: a road
     grade, drag or rolling resistance fitted on the braking window is refuted by the phases
     before it (standstill, acceleration, cruise), and the verdict says a residual remains."""
-    data = controlled_rig(short(), tmp_path_factory.mktemp("data"), extra_systems=(lever_drag,))
-    out = tmp_path_factory.mktemp("report")
-    diagnosis = diagnose(
-        data, out, model=short(), candidates=CANDIDATES, progress=False, workers=2, max_effects=1
-    )
+    diagnosis, verdict = truth_only_case(tmp_path_factory, lever_drag)
     assert diagnosis.verdict != "explained" and not diagnosis.adequate
     assert diagnosis.remaining_over_floor > 2.0
     assert "road_grade" not in diagnosis.chosen
@@ -238,6 +205,7 @@ def test_truth_only_effect_is_not_explained_by_a_library_effect(tmp_path_factory
         "standstill" in refuted["road_grade"]["detail"]
         or "cruise" in (refuted["road_grade"]["detail"])
     )
-    verdict = json.loads((out / "verdict.json").read_text())
     assert verdict["verdict"] == diagnosis.verdict and verdict["adequate"] is False
     assert verdict["worst_phase"] == "braking"  # where the lever-gated force acts
+    # what the library lacks, as a law of the right form and size, closed in the simulator
+    assert_law_closes(verdict, ("brake*v",), -5.0)

@@ -248,8 +248,34 @@ class EffectModel:
         return self
 
     def simulate(self, x, runs=None) -> dict:
-        """Simulated frames by run id (of ``runs``, default the fitting runs) at ``x``."""
-        return self.evaluator.simulate(x, self.cases(self.runs if runs is None else runs))
+        """Simulated frames by run id (of ``runs``, default the fitting runs) at ``x``.
+
+        With matched cruise speeds (:meth:`match_speeds`) and an effect that changes the cruise
+        (drag, rolling resistance, grade), the cut-off matched on the base model no longer
+        gives the run's speed: each run is simulated again with its cut-off rescaled by the
+        measured over the simulated speed before the onset, so the cruise speed stays a
+        per-run nuisance and the effect is judged by what it does to the braking.
+        """
+        runs = self.runs if runs is None else runs
+        frames = self.evaluator.simulate(x, self.cases(runs))
+        if self.speed_factor and not self.after_onset:
+            frames = self.evaluator.simulate(x, self._rematched(frames, runs))
+        return frames
+
+    def _rematched(self, frames: dict, runs) -> tuple:
+        """Cases whose cut-off brings each run's simulated cruise speed to the measured one."""
+        from scooter_drake.diagnosis.verdict import speed_ratio
+
+        t_b_sim = self.base.maneuver.t_brake_s
+        cases = []
+        for case, run in zip(self.cases(runs), runs, strict=True):
+            ratio = speed_ratio(frames[run.run_id], t_b_sim, run)
+            cases.append(
+                dataclasses.replace(
+                    case, speed_factor=case.speed_factor * ratio, cruise_factor=case.speed_factor
+                )
+            )
+        return tuple(cases)
 
     def score_frames(self, frames: dict, runs) -> ResidualScore:
         return score(
@@ -263,7 +289,14 @@ class EffectModel:
 
     def __call__(self, x) -> float:
         """The fit objective: RSS_w / N (1 when the residual is the sensor noise)."""
-        return self.evaluator.evaluate(x, FitScore(self, self.runs), self.cases(self.runs))
+        from scooter_drake.simulate import SimulationDivergedError
+
+        score = FitScore(self, self.runs)
+        try:
+            frames = self.simulate(np.asarray(x, dtype=float))
+        except SimulationDivergedError:
+            return score.diverged
+        return score(frames)
 
 
 def effect_parameters(names: Sequence[str]) -> ParameterSet:

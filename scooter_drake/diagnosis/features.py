@@ -171,7 +171,13 @@ def _library_terms(sim: pd.DataFrame, delays: Sequence[float]) -> dict[str, tupl
             "N",
             lambda t, w=w: arr(f"slip_{w}") * arr(f"fz_{w}_N"),
         )
+    # lever-gated speed forms (act only while the lever is pulled: brake = S_b, 0 before it)
     terms["brake*v"] = (("brake", "speed_mps"), "m/s", lambda t: arr("brake") * arr("speed_mps"))
+    terms["brake*v^2"] = (
+        ("brake", "speed_mps"),
+        "(m/s)^2",
+        lambda t: arr("brake") * arr("speed_mps") ** 2,
+    )
     return terms
 
 
@@ -191,8 +197,10 @@ def feature_library(
     ``brake(t-50ms)`` [1] (one per ``brake_delays_s``: ``brake(t - d)``, held at the first value
     before the record), ``dbrake/dt`` [1/s] (central differences); ``pitch`` [rad],
     ``pitch_rate`` [rad/s] (Savitzky-Golay, 50 ms) <- ``pitch_deck_rad``; products
-    ``slip_front*Fz_front``, ``slip_rear*Fz_rear`` [N] (linear tyre force ~ C slip Fz) and
-    ``brake*v`` [m/s] (speed-dependent brake friction).
+    ``slip_front*Fz_front``, ``slip_rear*Fz_rear`` [N] (linear tyre force ~ C slip Fz),
+    ``brake*v`` [m/s] and ``brake*v^2`` [(m/s)^2] <- ``brake``, ``speed_mps`` (lever-gated
+    forms: a speed-dependent brake friction, a foot dragged while braking; zero while the lever
+    is released).
 
     Parameters
     ----------

@@ -9,7 +9,27 @@ the total mass [kg] turns the a_x residual [m/s^2] into the longitudinal residua
   is timing) to ``end_s`` [s] or until the simulated speed falls below ``min_speed_mps`` [m/s]
   (a scooter at rest has no speed law). Pooling the runs of every level spans speeds from the
   cruise to the stop and several brake levels, which separates ``1``, ``v`` and ``v^2`` where
-  one short window of one run cannot.
+  one short window of one run cannot, and ``v`` from the lever-gated ``brake*v``.
+* **speed** - ``speed="simulated"`` evaluates the terms on the aligned simulation's states: a
+  simulation error. The simulated trajectory drifts from the measured one (a missing retarding
+  force makes the truth stop earlier), so late in a stop the terms are evaluated at the wrong
+  speed, and a force -c v reads as -c' v^2. ``speed="measured"`` (the default of the force law,
+  ``ax_deck_mps2``) evaluates the speed terms on the measured speed, an equation error: the
+  mean of the measured front and rear wheel spin rates [rad/s] times the model's effective
+  rolling radius ``v_sim / mean(omega_sim)`` [m], taken from the aligned simulation sample by
+  sample (it carries the model's tyre deflection, and a lock where both wheels lock alike).
+  The residual itself, ``a_meas - a_sim``, is still the model's acceleration at the *simulated*
+  state, so the window is then restricted to samples where (i) both speeds are above
+  ``min_speed_mps`` and differ by less than ``max_speed_mismatch`` (10 %) of the simulated
+  one: there the two states are close, so the residual is the missing force at the measured
+  state to first order, and samples where the measured and the simulated wheels disagree on a
+  lock (the radius ratio then misreads the speed) drop out; and (ii) both simulated wheels
+  roll, ``|slip| <= MAX_SLIP`` (0.15, past the tyre's force peak): a sliding tyre's force is
+  friction-limited, mu Fz, and a missing force shifts the wheel loads, so there the residual is
+  the missing force plus the sliding tyre's reaction to it (a rolling braked wheel transmits
+  its brake torque whatever its load). A run whose wheel slides through most of its stop
+  contributes only its rolling samples (fewer than 10: none). Runs without both wheel speeds
+  keep the simulated speed and window.
 * **selection** - each subset is scored by its leave-one-run-out prediction error (each run
   predicted by the law fitted on the others); the sparsest subset within one standard error
   of the best is selected (Breiman et al. 1984; terms that only absorb run-to-run differences
@@ -20,7 +40,12 @@ the total mass [kg] turns the a_x residual [m/s^2] into the longitudinal residua
   (the noise, if the library holds the law).
 
 The candidate terms are those of :func:`~scooter_drake.diagnosis.features.feature_library`
-(:data:`FORCE_LAW_TERMS` for the force, :data:`BODY_LAW_TERMS` for a gyro residual [rad/s]).
+(:data:`FORCE_LAW_TERMS` for the force: ``1``, ``v``, ``v^2``, ``brake``, the linear tyre forces
+``slip x Fz`` and the lever-gated ``brake*v``, ``brake*v^2``, which act only while the lever
+is pulled; :data:`BODY_LAW_TERMS` for a gyro residual [rad/s]). ``brake`` is the lever command
+S_b of the aligned simulation: the measured run's lever (its level from the metadata, onset
+aligned). A force law in these terms can be put into the model and fitted in closed loop
+(:mod:`scooter_drake.diagnosis.law_loop`).
 Pure numpy / pandas (no Drake).
 """
 
@@ -41,8 +66,10 @@ __all__ = [
     "BODY_LAW_TERMS",
     "FORCE_LAW_TERMS",
     "LAW_BIC_THRESHOLD",
+    "MAX_SPEED_MISMATCH",
     "ResidualLaw",
     "best_subset_residual_law",
+    "measured_speed",
 ]
 
 #: Terms of :func:`best_subset_residual_law` for the longitudinal residual force [N].
@@ -53,11 +80,20 @@ FORCE_LAW_TERMS: tuple[str, ...] = (
     "brake",
     "slip_front*Fz_front",
     "slip_rear*Fz_rear",
+    "brake*v",
+    "brake*v^2",
 )
 #: ... and for a body (gyro) residual [rad/s].
 BODY_LAW_TERMS: tuple[str, ...] = ("1", "v", "v^2", "brake", "pitch", "pitch_rate")
 #: A law is reported as significant when its BIC is this much below the empty model's.
 LAW_BIC_THRESHOLD = 10.0
+#: ``speed="measured"``: largest relative difference of measured and simulated speed [-].
+MAX_SPEED_MISMATCH = 0.10
+#: ``speed="measured"``: largest |slip| [-] of the simulated wheels (past the tyre's peak,
+#: 0.11-0.15, the wheel slides and its force is friction-limited, mu Fz).
+MAX_SLIP = 0.15
+#: The measured wheel spin rates [rad/s] the measured speed is taken from.
+WHEEL_SPEEDS = ("omega_front_radps", "omega_rear_radps")
 
 
 @dataclasses.dataclass
@@ -83,6 +119,7 @@ class ResidualLaw:
     window: str
     subsets: pd.DataFrame
     selection: str = ""
+    speed: str = "simulated"  # the terms' speed: simulated | measured | mixed (some runs each)
 
     @property
     def significant(self) -> bool:
@@ -167,11 +204,52 @@ class _Pool:
         return float(np.sqrt(np.mean(self.loro_errors(cols) ** 2)))
 
 
-def _pool_braking_window(runs, frames, t_b_sim, signal, scale, terms, window):
-    """(:class:`_Pool`, term units) of the runs' samples in ``window`` = (start_s, end_s,
-    min_speed_mps); runs with fewer than 10 samples there are skipped."""
+def measured_speed(measured: pd.DataFrame, aligned: pd.DataFrame) -> np.ndarray | None:
+    """The measured forward speed [m/s] on the rows of ``aligned``, or None without wheels.
+
+    The mean of the measured front and rear wheel spin rates [rad/s] times the model's
+    effective rolling radius ``v_sim / mean(omega_sim)`` [m] of the aligned simulation, sample
+    by sample (NaN where the simulated wheels stand still). None when ``measured`` or
+    ``aligned`` lacks ``omega_front_radps`` / ``omega_rear_radps`` or ``aligned`` lacks
+    ``speed_mps``.
+    """
+    names = (*WHEEL_SPEEDS, "speed_mps")
+    if any(w not in measured for w in WHEEL_SPEEDS) or any(c not in aligned for c in names):
+        return None
+    t = measured["time_s"].to_numpy(dtype=float)
+    rows = aligned["time_s"].to_numpy(dtype=float)
+    spin_meas = np.mean([np.interp(rows, t, measured[w].to_numpy(float)) for w in WHEEL_SPEEDS], 0)
+    spin_sim = np.mean([aligned[w].to_numpy(float) for w in WHEEL_SPEEDS], axis=0)
+    v_sim = aligned["speed_mps"].to_numpy(dtype=float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        radius = np.where(np.abs(spin_sim) > 1e-3, v_sim / spin_sim, np.nan)
+    return spin_meas * radius
+
+
+def _window_rows(run, aligned, res, window, speed, max_mismatch):
+    """(rows of ``aligned`` in the window, the aligned simulation with the speed the terms use,
+    that speed: "simulated" or "measured")."""
     start_s, end_s, min_speed_mps = window
-    ys, xs, units = [], [], {}
+    v_sim = aligned["speed_mps"].to_numpy()
+    keep = (res["t_rel_s"].to_numpy() >= start_s) & (res["t_rel_s"].to_numpy() <= end_s)
+    keep &= v_sim >= min_speed_mps
+    v_meas = measured_speed(run.data, aligned) if speed == "measured" else None
+    if v_meas is None:
+        return keep, aligned, "simulated"
+    with np.errstate(invalid="ignore"):
+        keep &= np.isfinite(v_meas) & (v_meas >= min_speed_mps)
+        keep &= np.abs(v_meas - v_sim) < max_mismatch * v_sim
+    for wheel in ("front", "rear"):  # a sliding tyre's force follows its load (docstring)
+        if f"slip_{wheel}" in aligned:
+            keep &= np.abs(aligned[f"slip_{wheel}"].to_numpy()) <= MAX_SLIP
+    return keep, aligned.assign(speed_mps=np.where(keep, v_meas, v_sim)), "measured"
+
+
+def _pool_braking_window(runs, frames, t_b_sim, signal, scale, terms, window, speed, mismatch):
+    """(:class:`_Pool`, term units, the speed the pooled terms are on) of the runs' samples in
+    ``window`` = (start_s, end_s, min_speed_mps), the terms on the ``speed`` (see
+    :func:`_window_rows`); runs with fewer than 10 samples there are skipped."""
+    ys, xs, units, used = [], [], {}, set()
     for run in runs:
         sim = frames.get(getattr(run, "run_id", None))
         if sim is None:
@@ -180,18 +258,19 @@ def _pool_braking_window(runs, frames, t_b_sim, signal, scale, terms, window):
             raise ValueError(f"run {getattr(run, 'run_id', '?')}: no column {signal!r}")
         res = residual_series(run.data, sim, [signal], run.t_brake_s, t_b_sim)
         aligned = aligned_simulation(run.data, sim, run.t_brake_s, t_b_sim)
-        keep = (res["t_rel_s"] >= start_s) & (res["t_rel_s"] <= end_s)
-        keep &= aligned["speed_mps"].to_numpy() >= min_speed_mps
+        keep, aligned, on = _window_rows(run, aligned, res, window, speed, mismatch)
         if keep.sum() < 10:
             continue
-        library = feature_library(aligned[keep.to_numpy()].reset_index(drop=True), terms)
+        used.add(on)
+        library = feature_library(aligned[keep].reset_index(drop=True), terms)
         units.update(library.attrs["units"])
         xs.append(library.to_numpy())
-        ys.append(scale * res[signal].to_numpy()[keep.to_numpy()])
+        ys.append(scale * res[signal].to_numpy()[keep])
     if not ys:
         raise ValueError(f"no run has samples of {signal} in the braking window")
     bounds = np.cumsum([0] + [len(v) for v in ys])
-    return _Pool(np.concatenate(ys), np.vstack(xs), bounds), units
+    on = "measured" if used == {"measured"} else "mixed" if len(used) > 1 else "simulated"
+    return _Pool(np.concatenate(ys), np.vstack(xs), bounds), units, on
 
 
 def _subset_table(pool: _Pool, terms: tuple, max_terms: int, n_eff: float):
@@ -245,6 +324,8 @@ def best_subset_residual_law(
     end_s: float = 2.0,
     min_speed_mps: float = 0.5,
     max_terms: int = 3,
+    speed: str | None = None,
+    max_speed_mismatch: float = MAX_SPEED_MISMATCH,
 ) -> ResidualLaw:
     """Best-subset law of one residual over the braking phase, all runs pooled.
 
@@ -267,6 +348,12 @@ def best_subset_residual_law(
         :data:`BODY_LAW_TERMS`); ``max_terms`` the largest subset.
     start_s, end_s, min_speed_mps : float
         The window: ``t_b + start_s`` to ``t_b + end_s`` [s] while ``v >= min_speed_mps``.
+    speed : {"simulated", "measured"}, optional
+        The speed the terms are evaluated on (see the module docstring): the aligned
+        simulation's (simulation error) or the measured wheel speeds' (equation error, the
+        window then also needs ``|v_meas - v_sim| < max_speed_mismatch * v_sim`` [-] and
+        rolling simulated wheels). Default ``"measured"`` for ``ax_deck_mps2`` (the force law),
+        ``"simulated"`` for the other signals.
 
     Returns
     -------
@@ -275,13 +362,34 @@ def best_subset_residual_law(
     Raises
     ------
     ValueError
-        No run with samples in the window, ``signal`` absent, unknown term.
+        No run with samples in the window, ``signal`` absent, unknown term or ``speed``.
     """
+    if speed is None:
+        speed = "measured" if signal == "ax_deck_mps2" else "simulated"
+    if speed not in ("simulated", "measured"):
+        raise ValueError(f"speed = {speed!r}: expected 'simulated' or 'measured'")
     if terms is None:
         terms = FORCE_LAW_TERMS if signal == "ax_deck_mps2" else BODY_LAW_TERMS
     terms = tuple(terms)
     window = (start_s, end_s, min_speed_mps)
-    pool, units = _pool_braking_window(runs, frames, t_b_sim, signal, scale, terms, window)
+    pool, units, speed = _pool_braking_window(
+        runs, frames, t_b_sim, signal, scale, terms, window, speed, max_speed_mismatch
+    )
+    law = _select_law(pool, terms, max_terms)
+    return ResidualLaw(
+        target=target or f"the {signal} residual",
+        unit=unit or "1",
+        units=units,
+        window=_window_text(window, speed, max_speed_mismatch),
+        selection="one-standard-error rule on the leave-one-run-out error",
+        speed=speed,
+        **law,
+    )
+
+
+def _select_law(pool: _Pool, terms: tuple, max_terms: int) -> dict:
+    """The selected subset's fields of :class:`ResidualLaw` (terms, coef, r2, delta_bic,
+    loro_rmse, empty_rmse, n, n_runs, subsets)."""
     y, n = pool.y, pool.n
     _, full = pool.fit(list(range(len(terms))))
     n_eff = max(n * _effective_fraction([full[a:b] for a, b in pool.run_slices()]), 2.0)
@@ -290,20 +398,26 @@ def best_subset_residual_law(
     cols = list(pick["cols"])
     _, e = pool.fit(cols)
     r2 = 1.0 - float(e @ e) / float(((y - y.mean()) ** 2).sum()) if n > 1 else 0.0
-    return ResidualLaw(
-        target=target or f"the {signal} residual",
-        unit=unit or "1",
-        terms=tuple(terms[c] for c in cols),
-        coef={terms[c]: float(b) for c, b in zip(cols, pick["beta"], strict=True)},
-        units=units,
-        r2=r2,
-        delta_bic=float(pick["bic"]) - empty_bic,
-        loro_rmse=pool.loro_rmse(cols),
-        empty_rmse=float(np.sqrt(np.mean(y**2))),
-        n=n,
-        n_runs=pool.n_runs,
-        window=f"braking phase t_b + {start_s:g} s to t_b + {end_s:g} s or v < {min_speed_mps:g}"
-        " m/s",
-        subsets=table.drop(columns=["cols", "beta"]).head(12),
-        selection="one-standard-error rule on the leave-one-run-out error",
-    )
+    return {
+        "terms": tuple(terms[c] for c in cols),
+        "coef": {terms[c]: float(b) for c, b in zip(cols, pick["beta"], strict=True)},
+        "r2": r2,
+        "delta_bic": float(pick["bic"]) - empty_bic,
+        "loro_rmse": pool.loro_rmse(cols),
+        "empty_rmse": float(np.sqrt(np.mean(y**2))),
+        "n": n,
+        "n_runs": pool.n_runs,
+        "subsets": table.drop(columns=["cols", "beta"]).head(12),
+    }
+
+
+def _window_text(window, speed: str, mismatch: float) -> str:
+    start_s, end_s, min_speed_mps = window
+    text = f"braking phase t_b + {start_s:g} s to t_b + {end_s:g} s or v < {min_speed_mps:g} m/s"
+    if speed != "simulated":
+        text += (
+            f", terms on the measured wheel speed where it is within {100 * mismatch:g} % of"
+            " the simulated one and the wheels roll"
+        )
+        text += " (runs without wheel speeds: the simulated speed)" if speed == "mixed" else ""
+    return text

@@ -79,6 +79,9 @@ class Diagnosis:
     record_after: pd.DataFrame | None = None
     rejected: list = dataclasses.field(default_factory=list)  # refuted / implausible candidates
     model_choice: str = ""  # which model was diagnosed, and why
+    law_loop: object = None  # LawLoopResult: the force law fitted in closed loop (or None)
+    joint_fit: object = None  # ResidualScore of the chosen effects on the fitting runs
+    law_loop_note: str = ""  # why no law was closed, when the model is not adequate
 
 
 def _split(runs, fit_levels):
@@ -322,7 +325,7 @@ def diagnose(
     max_evaluations: int = 40,
     max_effects: int = 2,
     onset: str = "auto",
-    match_speeds: bool = False,
+    match_speeds: bool = True,
     overwrite: bool = False,
     progress: bool = True,
 ) -> Diagnosis:
@@ -334,9 +337,11 @@ def diagnose(
     their parameters are then refitted together. ``onset``: ``"metadata"`` aligns the runs at
     their metadata ``t_brake_s`` (a measured lever onset), ``"detect"`` detects the onset from
     the signals and refines it on the model, ``"auto"`` takes the metadata when every run has it.
-    ``match_speeds`` sets the model's cruise speed per run to the run's measured one (a nuisance
-    of campaigns whose cruise speed scatters; it also hides the cruise-speed change an effect
-    such as drag causes, which then shows only in the braking).
+    ``match_speeds`` (default on) makes the cruise speed a per-run nuisance: the model's motor
+    cut-off is scaled so that it cruises at the run's measured speed, for the base model and
+    again with every candidate on (its cruise-speed change is then no evidence, as the rider's
+    or the motor's speed setting scatters from run to run; the effect shows in the acceleration
+    and the braking).
     """
     start = time.perf_counter()
     out_dir = Path(out_dir)
@@ -362,6 +367,10 @@ def diagnose(
     _final_check(model, selection, results_of, campaign, max_evaluations)
     paper_runs, cost_signals, before, after = _before_after(model, selection, campaign)
     diagnosis = _diagnosis_of(model, selection, campaign, evidence, before, after)
+    if not diagnosis.adequate:
+        diagnosis.law_loop, diagnosis.law_loop_note = _close_force_law(
+            model, diagnosis, campaign, max_evaluations
+        )
     diagnosis.model_choice = model_choice
     diagnosis.wall_time_s = time.perf_counter() - start
     base_fit, base_held = selection.scores
@@ -406,7 +415,29 @@ def _diagnosis_of(model, selection: _Selection, campaign: _Campaign, evidence, b
         record_before=evidence.before,
         record_after=after_table,
         rejected=evidence.rejected,
+        joint_fit=selection.joint.fit if chosen and selection.joint is not None else None,
     )
+
+
+def _close_force_law(model, diagnosis: Diagnosis, campaign: _Campaign, max_evaluations):
+    """(LawLoopResult, "") for the base model's significant force law turned into the generic
+    effect ``residual_force`` on the base model and fitted in closed loop, with its height;
+    (None, why) else. The law is of the base model's residual: it may stand for an effect the
+    selection took a library effect for (the report compares the two)."""
+    from scooter_drake.diagnosis.law_loop import close_law_loop, law_refusal
+
+    force = [law for law in diagnosis.laws if law.unit == "N"]
+    if not force:
+        return None, "no force law (the data set has no deck accelerometer)"
+    refusal = law_refusal(force[0])
+    if refusal is not None:
+        return None, refusal
+    c = campaign
+    result = close_law_loop(
+        force[0], model, c.fit, c.held, c.noise, c.signals,
+        speed_factor=c.speed_factor, max_evaluations=max_evaluations, fit_height=True,
+    )  # fmt: skip
+    return result, "" if result is not None else "the law could not be closed"
 
 
 def _joint_refit(model, chosen, augmented, campaign: _Campaign, max_evaluations):

@@ -167,6 +167,26 @@ def verdict_record(d: Diagnosis, errors: pd.DataFrame) -> dict:
         "laws": laws,
         "error_by_level": error,
         "model": d.model_choice,
+        "law_effect": _law_effect_record(d),
+    }
+
+
+def _law_effect_record(d: Diagnosis) -> dict | None:
+    """The force law turned into ``residual_force`` and fitted in closed loop (None: none)."""
+    loop = d.law_loop
+    if loop is None:
+        return {"closed": False, "reason": d.law_loop_note} if d.law_loop_note else None
+    return {
+        "closed": True,
+        "effect": "residual_force",
+        "terms": list(loop.terms),
+        "coefficients": [float(loop.coefficients[t]) for t in loop.terms],
+        "units": [loop.units[t] for t in loop.terms],
+        "law_coefficients": [float(loop.start[t]) for t in loop.terms],
+        "height_fraction": float(loop.height_fraction),
+        "fit_error_drop_percent": _number(loop.fit_drop_percent),
+        "held_out_error_drop_percent": _number(loop.held_drop_percent),
+        "interpretation": loop.describe(),
     }
 
 
@@ -206,6 +226,24 @@ def _verdict_lines(d: Diagnosis) -> list[str]:
         f"{ADEQUATE_RATIO:g} x its floor (base model: {d.before_over_floor:.2f} x).",
         "",
     ]
+    if d.law_loop is not None:
+        lines += [
+            "What the library lacks, as a law: " + d.law_loop.law.describe(),
+            "",
+            "Turned into an effect: " + d.law_loop.describe() + ".",
+            "",
+        ]
+        if d.chosen and d.joint_fit is not None:
+            law_rss, chosen_rss = d.law_loop.fit_after.rss_w, d.joint_fit.rss_w
+            better = "better" if law_rss < chosen_rss else "worse"
+            lines += [
+                f"The law on the base model fits the fitting runs {better} than "
+                f"{' + '.join(d.chosen)} (RSS_w {law_rss:.4g} against {chosen_rss:.4g})"
+                + ("; the chosen effect may stand in for it." if better == "better" else "."),
+                "",
+            ]
+    elif d.law_loop_note:
+        lines += [f"No law closes the loop: {d.law_loop_note}.", ""]
     for r in d.rejected:
         lines.append(f"- {r['effect']} rejected, {r['reason']}: {r['detail']}.")
     if d.rejected:

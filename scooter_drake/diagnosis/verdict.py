@@ -82,17 +82,40 @@ def record_config(config: SimulationConfig, run, speed_factor: float | None = No
 
 def simulate_records(config: SimulationConfig, runs, speed_factor: dict | None = None) -> dict:
     """The whole-record simulation of ``config`` for each run, by run id (never raises on a
-    diverging model: a diverged run's frame is None)."""
+    diverging model: a diverged run's frame is None).
+
+    With ``speed_factor`` (matched cruise speeds), each run's cut-off is rescaled once more by
+    the measured over the simulated speed just before the onset, so that the model, whatever
+    effects it carries, cruises at the run's speed: the cruise speed is a per-run nuisance
+    (as in :meth:`~scooter_drake.diagnosis.attribution.EffectModel.simulate`).
+    """
     from scooter_drake.simulate import SimulationDivergedError, simulate
 
     frames = {}
     for run in runs:
         factor = (speed_factor or {}).get(run.run_id)
         try:
-            frames[run.run_id] = simulate(record_config(config, run, factor))
+            frame = simulate(record_config(config, run, factor))
+            if factor is not None:
+                factor *= speed_ratio(frame, float(run.t_brake_s), run)
+                frame = simulate(record_config(config, run, factor))
         except SimulationDivergedError:
-            frames[run.run_id] = None
+            frame = None
+        frames[run.run_id] = frame
     return frames
+
+
+def speed_ratio(frame: pd.DataFrame, t_b_sim: float, run) -> float:
+    """Measured over simulated front wheel speed in the 0.25 s before each one's onset (1 if
+    undefined): the factor on the motor cut-off that brings the model to the run's speed."""
+    if "omega_front_radps" not in run.data or "omega_front_radps" not in frame:
+        return 1.0
+    t_sim = frame[TIME] - t_b_sim
+    t_meas = run.data[TIME] - run.t_brake_s
+    sim = frame.omega_front_radps[(t_sim > -0.3) & (t_sim < -0.05)].mean()
+    meas = run.data.omega_front_radps[(t_meas > -0.3) & (t_meas < -0.05)].mean()
+    ratio = float(meas / sim) if sim else math.nan
+    return ratio if math.isfinite(ratio) and ratio > 0 else 1.0
 
 
 def _measured_labels(frame: pd.DataFrame, t_b: float, times: np.ndarray) -> np.ndarray:

@@ -9,12 +9,9 @@ The force acts at the height of the rider's CoM, so it also pitches the deck.
 
 import math
 
-import numpy as np
-from pydrake.common.value import Value
-from pydrake.multibody.math import SpatialForce
-from pydrake.multibody.plant import ExternallyAppliedSpatialForce
 from pydrake.systems.framework import LeafSystem
 
+from scooter_drake.effects._forces import force_list_model, horizontal_force
 from scooter_drake.effects.base import Effect, EffectParameter, register
 
 AIR_DENSITY_KGPM3 = 1.2  # at 20 degC, sea level
@@ -35,19 +32,11 @@ class AeroDragForce(LeafSystem):
         self._body = deck_body_index
         self._vx = vx_index
         self._state = self.DeclareVectorInputPort("plant_state", state_size)
-        self.DeclareAbstractOutputPort(
-            "spatial_forces",
-            lambda: Value[list[ExternallyAppliedSpatialForce]]([]),
-            self._calc,
-        )
+        self.DeclareAbstractOutputPort("spatial_forces", force_list_model, self._calc)
 
     def _calc(self, context, output):
         v = float(self._state.Eval(context)[self._vx])
-        force = ExternallyAppliedSpatialForce()
-        force.body_index = self._body
-        force.p_BoBq_B = np.array([0.0, 0.0, self._height])
-        force.F_Bq_W = SpatialForce(np.zeros(3), np.array([-self._k * v * abs(v), 0.0, 0.0]))
-        output.set_value([force])
+        output.set_value([horizontal_force(self._body, self._height, -self._k * v * abs(v))])
 
 
 @register

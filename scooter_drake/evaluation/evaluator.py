@@ -62,6 +62,15 @@ class Case:
     key: str  # run id, or level name
     braking_level: float  # S_b [-]
     speed_factor: float | None = None  # motor cut-off speed x this; None: unchanged
+    # The cut-off factor of the cruise state the case restarts from, when it differs from the
+    # run's own (a cruise speed matched on the model with an effect: the restart re-settles).
+    cruise_factor: float | None = None
+
+    def for_cruise(self) -> Case:
+        """The case whose cruise state this one restarts from."""
+        if self.cruise_factor is None:
+            return self
+        return dataclasses.replace(self, speed_factor=self.cruise_factor, cruise_factor=None)
 
 
 def case_config(config: SimulationConfig, case: Case) -> SimulationConfig:
@@ -117,6 +126,7 @@ class ModelEvaluator:
 
     def cruise(self, config: SimulationConfig, case: Case) -> SavedState:
         """The cruise state ``case`` restarts from, for the model ``config``."""
+        case = case.for_cruise()
         known = self._base_keys.get(case) if self.cruise_from_base else None
         if known in self.cruise_states:  # the hot path: no YAML dump of the config
             return self.cruise_states[known]
