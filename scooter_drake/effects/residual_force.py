@@ -70,7 +70,10 @@ class ResidualForceSystem(LeafSystem):
     def __init__(self, *, values, height_m, deck_body_index, state_size, vx_index):
         super().__init__()
         self.set_name("residual_force")
-        self._values = dict(values)
+        # The coefficients once, in the order 1, v, v^2 and their lever-gated products: the
+        # force of a step is then two quadratics in v (the callback runs every plant step).
+        c = [float(values.get(TERM_PARAMETERS[t][0], 0.0)) for t in TERM_PARAMETERS]
+        self._always, self._braking = tuple(c[:3]), tuple(c[3:])
         self._height = height_m
         self._body = deck_body_index
         self._vx = vx_index
@@ -81,7 +84,8 @@ class ResidualForceSystem(LeafSystem):
     def _calc(self, context, output):
         v = float(self._state.Eval(context)[self._vx])
         brake = float(self._commands.Eval(context)[1])
-        fx = residual_force_N(self._values, v, brake)
+        (a0, a1, a2), (b0, b1, b2) = self._always, self._braking
+        fx = a0 + v * (a1 + a2 * v) + brake * (b0 + v * (b1 + b2 * v))
         output.set_value([horizontal_force(self._body, self._height, fx)])
 
 
