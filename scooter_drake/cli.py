@@ -7,50 +7,43 @@ check      validate a measured run or a data set folder and print a summary
 rig        virtual test rig: write a measured campaign (3 levels x 3 repetitions) from a truth model
 tune       tune the rider's joint gains to a measured data set (paper section 3.2)
 validate   compare a model with a measured data set: the paper's errors, Pearson R, RMS, figures
+diagnose   find the physical effect the model lacks, or say that none of the library explains it
 sweep      run a grid or random sample of braking runs from a spec YAML: metrics table and plots
+
+Exit codes: 0 done; 1 the job failed (a simulation diverged, worker processes kept dying, an
+internal error); 2 bad input (arguments, files, an output that exists). Every failure is one
+line on stderr naming the file, the field and the value; set ``SCOOTER_DRAKE_TRACEBACK=1`` to
+see the traceback of an internal error.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
-EXIT_BAD_INPUT = 2
+from scooter_drake import cli_checks as C
+
+EXIT_OK = 0
 EXIT_FAILED = 1
+EXIT_BAD_INPUT = 2
+EXIT_INTERRUPTED = 130
+TRACEBACK_ENV = "SCOOTER_DRAKE_TRACEBACK"
 
 
 class _Parser(argparse.ArgumentParser):
     """ArgumentParser whose errors are one line on stderr, no usage dump, no traceback."""
 
     def error(self, message):
-        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+        self.exit(
+            EXIT_BAD_INPUT, f"{self.prog}: error: {C.one_line(message)} (see {self.prog} --help)\n"
+        )
 
 
-def _braking_level(text: str) -> float:
-    from scooter_drake.schema import braking_level_value
-
-    try:
-        return braking_level_value(text)
-    except ValueError as err:
-        raise argparse.ArgumentTypeError(str(err)) from None
-
-
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"{text!r} must be > 0")
-    return value
-
-
-def _output_path(text: str) -> Path:
-    path = Path(text)
-    if path.suffix.lower() not in (".csv", ".parquet", ".pq"):
-        raise argparse.ArgumentTypeError(f"{text!r}: output must end in .csv or .parquet")
-    return path
+# --------------------------------------------------------------------------------------------
+# Sub-commands' arguments
+# --------------------------------------------------------------------------------------------
 
 
 def _add_simulate(sub) -> None:
@@ -58,7 +51,7 @@ def _add_simulate(sub) -> None:
     sim = sub.add_parser("simulate", help="simulate a braking maneuver")
     sim.add_argument(
         "--braking",
-        type=_braking_level,
+        type=C.braking_level,
         default=None,
         help="braking level: heavy (S_b = 1), medium (0.5), light (0.2) or a number in [0, 1]; "
         "default heavy",
@@ -66,9 +59,11 @@ def _add_simulate(sub) -> None:
     sim.add_argument(
         "--config", type=Path, help="simulation config YAML (fields override defaults)"
     )
-    sim.add_argument("--out", type=_output_path, default=Path("run.csv"), help="CSV or Parquet")
-    sim.add_argument("--figure", type=Path, help="figure path (default: --out with .png)")
-    sim.add_argument("--time-step", type=_positive_float, help="plant time step [s]")
+    sim.add_argument("--out", type=C.output_path, default=Path("run.csv"), help="CSV or Parquet")
+    sim.add_argument(
+        "--figure", type=C.figure_path, help="figure path, .png/.pdf/.svg (default: --out .png)"
+    )
+    sim.add_argument("--time-step", type=C.positive_float, help="plant time step [s]")
     sim.add_argument(
         "--rider",
         choices=("lumped", "anatomical"),
@@ -77,7 +72,8 @@ def _add_simulate(sub) -> None:
     sim.add_argument(
         "--meshcat", action="store_true", help="show the maneuver live in Meshcat (browser)"
     )
-    sim.add_argument("--replay", type=Path, help="write a self-contained HTML replay here")
+    sim.add_argument("--replay", type=C.html_path, help="write a self-contained HTML replay here")
+    sim.add_argument("--overwrite", action="store_true", help="replace existing output files")
 
 
 def _add_check(sub) -> None:
@@ -90,9 +86,9 @@ def _add_rig(sub) -> None:
     """The ``rig`` sub-command's arguments."""
     rig = sub.add_parser("rig", help="write a virtual measured campaign")
     rig.add_argument("--out", type=Path, default=Path("rig_data"), help="data set folder")
-    rig.add_argument("--seed", type=int, default=None, help="random seed (default fixed)")
-    rig.add_argument("--repetitions", type=int, default=None, help="runs per level (default 3)")
-    rig.add_argument("--workers", type=int, default=2, help="parallel processes (default 2)")
+    rig.add_argument("--seed", type=C.seed, default=None, help="random seed (default fixed)")
+    rig.add_argument("--repetitions", type=C.count, default=None, help="runs per level (default 3)")
+    rig.add_argument("--workers", type=C.count, default=2, help="parallel processes (default 2)")
     rig.add_argument(
         "--config", type=Path, help="truth simulation config YAML (default: anatomical rider)"
     )
@@ -103,20 +99,36 @@ def _add_tune(sub) -> None:
     """The ``tune`` sub-command's arguments."""
     tune = sub.add_parser("tune", help="tune the rider gains to a measured data set")
     tune.add_argument("dataset", type=Path, help="data set folder")
-    tune.add_argument("--out", type=Path, default=Path("tuned.yaml"), help="tuned parameter set")
+    tune.add_argument(
+        "--out", type=C.yaml_path, default=Path("tuned.yaml"), help="tuned parameter set"
+    )
     tune.add_argument("--model", type=Path, help="starting model YAML (default parameters)")
     tune.add_argument("--parameters", type=Path, help="decision variables YAML (default: 12 gains)")
     tune.add_argument("--solver", choices=("ga-ps", "cmaes", "bobyqa"), default="ga-ps")
-    tune.add_argument("--levels", nargs="+", default=["heavy"], help="levels tuned on, or all")
-    tune.add_argument("--seed", type=int, default=0)
-    where = tune.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=int, default=2, help="local worker processes")
-    where.add_argument("--scheduler", help="address of a Dask scheduler (tcp://host:8786)")
     tune.add_argument(
-        "--signals", nargs="+", help="compared columns (default: ax, trunk w_y, thigh/shank w_z)"
+        "--levels", nargs="+", type=C.level, default=["heavy"], help="levels tuned on, or all"
     )
-    tune.add_argument("--population", type=int, help="GA population (default 120, Table 7)")
-    tune.add_argument("--generations", type=int, help="GA generations (default 20, Table 7)")
+    tune.add_argument("--seed", type=C.seed, default=0)
+    where = tune.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=C.count, default=2, help="local worker processes")
+    where.add_argument(
+        "--scheduler", type=C.scheduler, help="address of a Dask scheduler (tcp://host:8786)"
+    )
+    tune.add_argument(
+        "--signals",
+        nargs="+",
+        type=C.signal,
+        help="compared columns (default: ax, trunk w_y, thigh/shank w_z)",
+    )
+    tune.add_argument(
+        "--population", type=C.int_at_least(2), help="GA population (default 120, Table 7)"
+    )
+    tune.add_argument("--generations", type=C.count, help="GA generations (default 20, Table 7)")
+    tune.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace an existing tuned file (evaluations in its log are reused)",
+    )
 
 
 def _add_diagnose(sub) -> None:
@@ -130,13 +142,23 @@ def _add_diagnose(sub) -> None:
         "the data have body signals, else the lumped rider)",
     )
     diagnose.add_argument("--out", type=Path, default=Path("diagnosis"), help="report folder")
-    diagnose.add_argument("--fit-levels", nargs="+", default=["heavy"], help="levels fitted on")
+    diagnose.add_argument(
+        "--fit-levels",
+        nargs="+",
+        type=C.level,
+        help="levels fitted on, the others held out (default: the first repetition of every "
+        "level fitted on, the others held out; heavy when a level has a single run)",
+    )
     diagnose.add_argument(
         "--candidates", nargs="+", help="effects to try (default: all but lumbar_compliance)"
     )
-    diagnose.add_argument("--workers", type=int, default=2, help="parallel processes")
+    where = diagnose.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=C.count, default=2, help="parallel processes")
+    where.add_argument(
+        "--scheduler", type=C.scheduler, help="address of a Dask scheduler (tcp://host:8786)"
+    )
     diagnose.add_argument(
-        "--max-effects", type=int, default=2, help="forward-selection steps (effects to add)"
+        "--max-effects", type=C.count, default=2, help="forward-selection steps (effects to add)"
     )
     diagnose.add_argument(
         "--onset",
@@ -160,6 +182,12 @@ def _add_validate(sub) -> None:
     validate.add_argument("dataset", type=Path, help="data set folder")
     validate.add_argument("--model", type=Path, help="model YAML (default parameters)")
     validate.add_argument("--out", type=Path, default=Path("validation"), help="report folder")
+    validate.add_argument(
+        "--signals",
+        nargs="+",
+        type=C.signal,
+        help="compared columns (default: ax, trunk w_y, thigh/shank w_z)",
+    )
     validate.add_argument("--overwrite", action="store_true", help="replace an existing report")
 
 
@@ -169,61 +197,64 @@ def _add_sweep(sub) -> None:
     sweep.add_argument("spec", type=Path, help="sweep spec YAML (base config, parameters, metrics)")
     sweep.add_argument(
         "--out",
-        type=_output_path,
+        type=C.output_path,
         default=Path("sweep.parquet"),
         help="results table (Parquet or CSV); finished runs are logged to <out>.runs.jsonl and a "
         "rerun does only the missing ones",
     )
     where = sweep.add_mutually_exclusive_group()
-    where.add_argument("--scheduler", help="address of a Dask scheduler (tcp://host:8786)")
+    where.add_argument(
+        "--scheduler", type=C.scheduler, help="address of a Dask scheduler (tcp://host:8786)"
+    )
     where.add_argument(
         "--local-cluster", action="store_true", help="run on a Dask LocalCluster of --workers"
     )
-    sweep.add_argument("--workers", type=int, default=2, help="local worker processes (default 2)")
+    sweep.add_argument(
+        "--workers", type=C.count, default=2, help="local worker processes (default 2)"
+    )
     sweep.add_argument("--no-plots", action="store_true", help="write the table only")
     sweep.add_argument("--quiet", action="store_true", help="no progress bar")
+    sweep.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace an existing table and its plots (finished runs come from the log)",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="scooter-drake", description=__doc__.split("\n")[0])
     sub = parser.add_subparsers(dest="command", parser_class=_Parser)
-    _add_simulate(sub)
-    _add_check(sub)
-    _add_rig(sub)
-    _add_tune(sub)
-    _add_diagnose(sub)
-    _add_validate(sub)
-    _add_sweep(sub)
+    for add in (
+        _add_simulate,
+        _add_check,
+        _add_rig,
+        _add_tune,
+        _add_diagnose,
+        _add_validate,
+        _add_sweep,
+    ):
+        add(sub)
     return parser
 
 
+# --------------------------------------------------------------------------------------------
+# Sub-commands
+# --------------------------------------------------------------------------------------------
+
+
 def _sweep(args) -> int:
-    from scooter_drake.simulate import SimulationDivergedError
     from scooter_drake.sweep import load_spec, run_sweep, sweep_summary, write_plots
 
-    if args.workers < 1:
-        print("scooter-drake sweep: --workers must be >= 1", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    try:
-        spec = load_spec(args.spec)
-    except (OSError, ValueError) as err:
-        print(f"scooter-drake sweep: {err}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    try:
-        table = run_sweep(
-            spec,
-            args.out,
-            workers=args.workers,
-            scheduler=args.scheduler,
-            local_cluster=args.local_cluster,
-            progress=not args.quiet,
-        )
-    except (OSError, ValueError) as err:
-        print(f"scooter-drake sweep: {err}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except SimulationDivergedError as err:
-        print(f"scooter-drake sweep: {err}", file=sys.stderr)
-        return EXIT_FAILED
+    spec = load_spec(args.spec)
+    C.check_output(args.out, overwrite=args.overwrite, inputs=(args.spec,))
+    table = run_sweep(
+        spec,
+        args.out,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        local_cluster=args.local_cluster,
+        progress=not args.quiet,
+    )
     figures = [] if args.no_plots else write_plots(table, spec, args.out)
     summary = sweep_summary(spec, args.out)
     print(
@@ -235,144 +266,146 @@ def _sweep(args) -> int:
             else ""
         )
     )
-    return 0
+    return EXIT_OK
 
 
 def _tune(args) -> int:
-    from scooter_drake.runs import RunFormatError
     from scooter_drake.tuning.workflow import tune
 
+    C.check_distinct("--signals", args.signals)
+    C.check_distinct("--levels", args.levels)
+    C.check_output(
+        args.out, overwrite=args.overwrite, inputs=(args.model, args.parameters, args.dataset)
+    )
+    if args.solver != "ga-ps" and (args.population or args.generations):
+        raise ValueError(
+            f"--population and --generations set the GA (--solver ga-ps), not {args.solver}"
+        )
     options = {}
     if args.population is not None:
         options["population_size"] = args.population
     if args.generations is not None:
         options["max_generations"] = args.generations
-    try:
-        outcome = tune(
-            args.dataset,
-            args.out,
-            model=args.model,
-            parameters=args.parameters,
-            levels=tuple(args.levels),
-            solver=args.solver,
-            seed=args.seed,
-            workers=args.workers if args.scheduler is None else 1,
-            scheduler=args.scheduler,
-            options=options or None,
-            **({"signals": tuple(args.signals)} if args.signals else {}),
-        )
-    except (OSError, ValueError, RunFormatError) as err:
-        print(f"scooter-drake tune: {err}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+    outcome = tune(
+        args.dataset,
+        args.out,
+        model=args.model,
+        parameters=args.parameters,
+        levels=tuple(args.levels),
+        solver=args.solver,
+        seed=args.seed,
+        workers=args.workers if args.scheduler is None else 1,
+        scheduler=args.scheduler,
+        options=options or None,
+        **({"signals": tuple(args.signals)} if args.signals else {}),
+    )
     result = outcome.result
     print(
         f"wrote {args.out}: cost {result.cost:.4f} after {result.n_evaluations} evaluations "
         f"in {outcome.wall_time_s:.0f} s; report in {args.out.stem}_report/"
     )
-    return 0
+    return EXIT_OK
 
 
 def _diagnose(args) -> int:
     from scooter_drake.diagnosis.report import diagnose
-    from scooter_drake.runs import RunFormatError
     from scooter_drake.tuning.workflow import load_model
 
-    try:
-        result = diagnose(
-            args.dataset,
-            args.out,
-            model=load_model(args.model) if args.model else None,
-            fit_levels=tuple(args.fit_levels),
-            candidates=args.candidates,
-            workers=args.workers,
-            max_effects=args.max_effects,
-            onset=args.onset,
-            match_speeds=args.match_speeds,
-            overwrite=args.overwrite,
-        )
-    except (OSError, ValueError, RunFormatError) as err:
-        print(f"scooter-drake diagnose: {err}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+    C.check_candidates(args.candidates)
+    C.check_distinct("--fit-levels", args.fit_levels)
+    C.check_report_folder(args)
+    C.check_levels(args.dataset, args.fit_levels, "--fit-levels")
+    result = diagnose(
+        args.dataset,
+        args.out,
+        model=load_model(args.model) if args.model else None,
+        fit_levels=tuple(args.fit_levels) if args.fit_levels else None,
+        candidates=args.candidates,
+        workers=args.workers if args.scheduler is None else 1,
+        max_effects=args.max_effects,
+        onset=args.onset,
+        match_speeds=args.match_speeds,
+        overwrite=args.overwrite,
+        scheduler=args.scheduler,
+    )
     found = " + ".join(result.chosen) or "no library effect"
     print(
         f"wrote {args.out}/report.md and verdict.json in {result.wall_time_s:.0f} s; verdict: "
         f"{result.verdict.replace('_', ' ')} ({found}; residual "
         f"{result.remaining_over_floor:.2f} x its floor)"
     )
-    return 0
+    return EXIT_OK
 
 
 def _validate(args) -> int:
-    from scooter_drake.runs import RunFormatError
     from scooter_drake.tuning.workflow import validate
 
-    try:
-        tables = validate(args.dataset, args.out, model=args.model, overwrite=args.overwrite)
-    except (OSError, ValueError, RunFormatError) as err:
-        print(f"scooter-drake validate: {err}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+    C.check_distinct("--signals", args.signals)
+    C.check_report_folder(args)
+    signals = {"signals": tuple(args.signals)} if args.signals else {}
+    tables = validate(args.dataset, args.out, model=args.model, overwrite=args.overwrite, **signals)
     totals = ", ".join(f"{r.level} {r.total_eps:.2f}" for r in tables["totals"].itertuples())
     print(f"wrote {args.out}/report.md; total error per level: {totals}")
-    return 0
+    return EXIT_OK
 
 
 def _rig(args) -> int:
     from scooter_drake.effects import load_checked_config as load_config
     from scooter_drake.runs.rig import RigConfig, timed_rig
 
-    try:
-        options = {}
-        if args.config is not None:
-            options["truth"] = load_config(args.config)
-        if args.seed is not None:
-            options["seed"] = args.seed
-        if args.repetitions is not None:
-            options["repetitions"] = args.repetitions
-        config = RigConfig(**options)
-        paths, wall = timed_rig(config, args.out, workers=args.workers, overwrite=args.overwrite)
-    except (OSError, ValueError) as err:
-        print(f"scooter-drake rig: {err}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+    options = {}
+    if args.config is not None:
+        options["truth"] = load_config(args.config)
+    if args.seed is not None:
+        options["seed"] = args.seed
+    if args.repetitions is not None:
+        options["repetitions"] = args.repetitions
+    config = RigConfig(**options)
+    if args.config is not None and C.same(args.out, args.config):
+        raise ValueError(f"{args.out}: is the truth config; choose another --out")
+    C.writable_folder(args.out)
+    paths, wall = timed_rig(config, args.out, workers=args.workers, overwrite=args.overwrite)
     print(f"wrote {len(paths)} runs to {args.out} in {wall:.1f} s")
-    return 0
+    return EXIT_OK
 
 
-def _simulate(args) -> int:
+def _simulate_config(args):
+    """The config of ``simulate``: the file, then the options, checked together."""
+    from scooter_drake.config import check_config
     from scooter_drake.effects import load_checked_config as load_config
-    from scooter_drake.io import write_frame
-    from scooter_drake.simulate import SimulationDivergedError, simulate
-    from scooter_drake.viz import plot_maneuver, save_figure
 
-    try:
-        config = load_config(args.config)
-    except (OSError, ValueError) as err:
-        print(f"scooter-drake simulate: {err}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+    config = load_config(args.config)
     if args.braking is not None:
         config.maneuver.braking_level = args.braking
     if args.time_step is not None:
         config.numerics.time_step_s = args.time_step
     if args.rider is not None:
         config.model.rider = args.rider
+    check_config(config, "command line")
+    return config
+
+
+def _simulate(args) -> int:
+    from scooter_drake.io import atomic_write, write_frame
+    from scooter_drake.simulate import simulate
+    from scooter_drake.viz import plot_maneuver, save_figure
+
+    config = _simulate_config(args)
+    figure_path = args.figure or args.out.with_suffix(".png")
+    for path in (args.out, figure_path, args.replay):
+        C.check_output(path, overwrite=args.overwrite, inputs=(args.config,))
     meshcat = None
     if args.meshcat or args.replay:
         from pydrake.geometry import StartMeshcat
 
         meshcat = StartMeshcat()
         print(f"Meshcat: {meshcat.web_url()}", flush=True)
-    try:
-        frame = simulate(config, meshcat=meshcat, realtime_rate=1.0 if args.meshcat else 0.0)
-    except (SimulationDivergedError, ValueError) as err:
-        print(f"scooter-drake simulate: {err}", file=sys.stderr)
-        return EXIT_FAILED
+    frame = simulate(config, meshcat=meshcat, realtime_rate=1.0 if args.meshcat else 0.0)
     write_frame(frame, args.out)
-    figure_path = args.figure or args.out.with_suffix(".png")
     level = config.maneuver.braking_level
     fig = plot_maneuver(frame, title=f"braking maneuver, S_b = {level:g}")
     save_figure(fig, figure_path)
     if args.replay:
-        from scooter_drake.io import atomic_write
-
         with atomic_write(args.replay) as handle:
             handle.write(meshcat.StaticHtml())
         print(f"wrote replay {args.replay}")
@@ -384,43 +417,79 @@ def _simulate(args) -> int:
     )
     if args.meshcat and sys.stdin.isatty():
         input(f"replay at {meshcat.web_url()}; press Enter to quit ")
-    return 0
+    return EXIT_OK
 
 
 def _check(args) -> int:
-    from scooter_drake.runs import RunFormatError
     from scooter_drake.runs.check import check_path
 
-    try:
-        print(check_path(args.path))
-    except (RunFormatError, OSError) as err:
-        print(f"scooter-drake check: {err}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    return 0
+    print(check_path(args.path))
+    return EXIT_OK
+
+
+HANDLERS = {
+    "simulate": _simulate,
+    "check": _check,
+    "rig": _rig,
+    "tune": _tune,
+    "validate": _validate,
+    "diagnose": _diagnose,
+    "sweep": _sweep,
+}
+
+
+def _failure_types() -> tuple[type, ...]:
+    """The errors of a job that failed on good input: a diverged simulation (only when the
+    simulator was imported), worker processes that kept dying."""
+    from scooter_drake.executors import WorkerLostError
+
+    found: list[type] = [WorkerLostError]
+    simulate = sys.modules.get("scooter_drake.simulate")
+    if simulate is not None:
+        found.append(simulate.SimulationDivergedError)
+    return tuple(found)
+
+
+def _report(command: str, err: Exception) -> int:
+    """One stderr line for ``err``; its exit code (see the module docstring)."""
+    if isinstance(err, OSError | ValueError):
+        code, message = EXIT_BAD_INPUT, str(err) or type(err).__name__
+    elif isinstance(err, _failure_types()):
+        code, message = EXIT_FAILED, str(err)
+    else:
+        if os.environ.get(TRACEBACK_ENV):
+            raise err
+        code = EXIT_FAILED
+        message = (
+            f"internal error ({type(err).__name__}: {err}); please report it "
+            f"({TRACEBACK_ENV}=1 shows the traceback)"
+        )
+    print(f"scooter-drake {command}: {C.one_line(message)}", file=sys.stderr)
+    return code
 
 
 def main(argv: list[str] | None = None) -> int:
-    argv = sys.argv[1:] if argv is None else argv
+    argv = sys.argv[1:] if argv is None else list(argv)
     parser = build_parser()
     # No sub-command: the main job, simulate, with whatever options follow.
     if not argv or (argv[0].startswith("-") and argv[0] not in ("-h", "--help")):
         argv = ["simulate", *argv]
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as done:  # --help, or a bad argument (its one line is printed)
+        return done.code if isinstance(done.code, int) else EXIT_BAD_INPUT
     # Figures are written to files, never shown: a non-interactive backend for every command
     # (set here, not at library import, so a notebook keeps its own backend).
     import matplotlib
 
     matplotlib.use("Agg")
-    handlers = {
-        "simulate": _simulate,
-        "check": _check,
-        "rig": _rig,
-        "tune": _tune,
-        "validate": _validate,
-        "diagnose": _diagnose,
-        "sweep": _sweep,
-    }
-    return handlers[args.command](args)
+    try:
+        return HANDLERS[args.command](args)
+    except KeyboardInterrupt:
+        print(f"scooter-drake {args.command}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except Exception as err:  # noqa: BLE001 - every error becomes one line, never a traceback
+        return _report(args.command, err)
 
 
 if __name__ == "__main__":

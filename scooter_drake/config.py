@@ -3,8 +3,10 @@
 One :class:`SimulationConfig` describes a whole run: model files, the maneuver, the powertrain and
 the numerics. Every field has a default, so ``SimulationConfig()`` is the paper's heavy braking
 maneuver with the lumped rider; a YAML file overrides any subset of fields
-(``pydrake.common.yaml.yaml_load_typed``). Files named ``package://scooter_drake/NAME`` are
-resolved in the installed model folder (the top-level ``sdf/`` of the source tree).
+(:func:`scooter_drake.yaml_io.load_typed`: duplicated keys, syntax errors, unknown fields
+and wrong types are refused with the file, line or field named). Files named
+``package://scooter_drake/NAME`` are resolved in the installed model folder (the top-level
+``sdf/`` of the source tree).
 """
 
 import dataclasses
@@ -12,10 +14,11 @@ import math
 from importlib import resources
 from pathlib import Path
 
-from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+from pydrake.common.yaml import yaml_dump_typed
 
 from scooter_drake.systems.driver import ManeuverParams
 from scooter_drake.systems.powertrain import PowertrainParams
+from scooter_drake.yaml_io import YamlError, load_typed
 
 PACKAGE_NAME = "scooter_drake"
 PACKAGE_PREFIX = f"package://{PACKAGE_NAME}/"
@@ -166,6 +169,37 @@ class ModelConfig:
             raise ValueError(
                 f"model rider_pd = {self.rider_pd!r}: expected 'implicit' or 'explicit'"
             )
+        self._check_numbers()
+
+    def _check_numbers(self) -> None:
+        """The rider's scalar parameters are finite and >= 0; the lumped CoM is 3 numbers."""
+        for name in (
+            "rider_foot_friction",
+            "rider_extra_stiffness_Nm_per_rad",
+            "rider_arm_extra_stiffness_Nm_per_rad",
+            "rider_extra_damping_s",
+        ):
+            value = getattr(self, name)
+            if not (_is_number(value) and math.isfinite(value) and value >= 0):
+                raise ValueError(f"model {name} = {value!r}: expected a number >= 0")
+        com = self.lumped_rider_com_in_deck_m
+        if len(com) != 3 or not all(_is_number(v) and math.isfinite(v) for v in com):
+            raise ValueError(
+                f"model lumped_rider_com_in_deck_m = {com!r}: expected [x, y, z] in metres"
+            )
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
+# Ranges of the numerics [s] (beyond them a run would take hours or fill the memory).
+NUMERICS_RANGES = {
+    "time_step_s": (1e-5, 0.05),
+    "log_period_s": (1e-4, 10.0),
+    "divergence_check_s": (1e-3, 100.0),
+}
+MAX_MANEUVER_S = 3600.0  # standstill + acceleration + braking
 
 
 @dataclasses.dataclass
@@ -184,20 +218,20 @@ class NumericsConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"numerics {name} = {value!r} s: must be > 0")
+        for name, (low, high) in NUMERICS_RANGES.items():
+            value = getattr(self, name)
+            if not low <= value <= high:
+                raise ValueError(f"numerics {name} = {value!r} s: must be in [{low}, {high}] s")
         if self.contact_approximation not in ("sap", "similar", "lagged"):
             raise ValueError(
                 f"numerics contact_approximation = {self.contact_approximation!r}: expected "
                 "sap, similar or lagged"
             )
-        if self.time_step_s > 0.05:
-            raise ValueError(f"numerics time_step_s = {self.time_step_s} s: must be <= 0.05 s")
 
 
 def default_powertrain() -> PowertrainParams:
     """The documented powertrain parameter set, ``sdf/powertrain.yaml``."""
-    return yaml_load_typed(
-        schema=PowertrainParams, filename=str(model_directory() / "powertrain.yaml")
-    )
+    return load_typed(PowertrainParams, model_directory() / "powertrain.yaml")
 
 
 @dataclasses.dataclass
@@ -212,6 +246,32 @@ class SimulationConfig:
     # Physical effects added to the model (scooter_drake.effects): {effect: {parameter: value}}.
     effects: dict[str, dict[str, float]] = dataclasses.field(default_factory=dict)
 
+    def __post_init__(self):
+        g = self.gravity_mps2
+        if not (_is_number(g) and 0.0 < g <= 100.0):
+            raise ValueError(f"gravity_mps2 = {g!r}: must be a number in (0, 100] m/s^2")
+        m = self.maneuver
+        total = m.standstill_s + m.acceleration_s + m.braking_s
+        if not total <= MAX_MANEUVER_S:
+            raise ValueError(
+                f"maneuver: standstill_s + acceleration_s + braking_s = {total!r} s: at most "
+                f"{MAX_MANEUVER_S:g} s"
+            )
+
+
+# The config fields that name model files (resolved by resolve_model_path).
+MODEL_FILE_FIELDS = ("scooter_sdf", "tyre_file", "lumped_rider_sdf", "rider_sdf", "rider_params")
+
+
+def check_model_files(config: SimulationConfig) -> None:
+    """Every model file the config names exists (ValueError naming the field otherwise)."""
+    for name in MODEL_FILE_FIELDS:
+        value = getattr(config.model, name)
+        try:
+            resolve_model_path(value)
+        except (FileNotFoundError, TypeError, ValueError) as err:
+            raise ValueError(f"model.{name} = {value!r}: {err}") from None
+
 
 def load_config(path: str | Path | None = None) -> SimulationConfig:
     """Read a :class:`SimulationConfig` from YAML; fields absent from the file keep defaults.
@@ -224,13 +284,22 @@ def load_config(path: str | Path | None = None) -> SimulationConfig:
     if not path.is_file():
         raise FileNotFoundError(f"simulation config {str(path)!r} not found")
     try:
-        config = yaml_load_typed(
-            schema=SimulationConfig, filename=str(path), defaults=SimulationConfig()
-        )
-        validate(config)
+        config = load_typed(SimulationConfig, path, defaults=SimulationConfig())
+    except YamlError:
+        raise
     except (RuntimeError, ValueError, TypeError, AssertionError) as err:
         raise ValueError(f"{path}: invalid simulation config: {err}") from None
+    check_config(config, path)
     return config
+
+
+def check_config(config: SimulationConfig, where) -> None:
+    """Every field's checks, and the model files exist; ValueError starting with ``where``."""
+    try:
+        validate(config)
+        check_model_files(config)
+    except (ValueError, TypeError) as err:
+        raise ValueError(f"{where}: invalid simulation config: {err}") from None
 
 
 def validate(config) -> None:

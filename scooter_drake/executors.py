@@ -19,6 +19,12 @@ imports ``pydrake.all``): first batch 1.3 s with spawn, 1.3 s forkserver, 1.2 s 
 preload; shutdown 0.2 s spawn, 0.01 s forkserver; later batches cost about 0.2 ms per task.
 ``fn`` and the items must be picklable; lambdas and local
 functions are not (dask also accepts them, through cloudpickle).
+
+Lost workers. A worker process that dies mid-task (killed, out of memory) does not lose the
+batch: the process pool is started again and the tasks without a result are submitted again,
+up to :data:`MAX_RESTARTS` times per batch; Dask's scheduler does the same on a cluster (its
+``allowed-failures``). Beyond that :class:`WorkerLostError` stops the job with one message; the
+results yielded before it are kept by the caller's checkpoint, so a rerun resumes.
 """
 
 from __future__ import annotations
@@ -33,6 +39,8 @@ from dataclasses import dataclass
 from typing import Any
 
 __all__ = [
+    "MAX_RESTARTS",
+    "WorkerLostError",
     "Executor",
     "SerialExecutor",
     "ProcessExecutor",
@@ -42,6 +50,21 @@ __all__ = [
     "timed_call",
     "worker_id",
 ]
+
+
+MAX_RESTARTS = 3  # restarts of a broken process pool per batch before WorkerLostError
+
+
+class WorkerLostError(RuntimeError):
+    """Worker processes kept dying (killed, out of memory): the job stops; rerun to resume."""
+
+
+def _lost_message(tasks: int, times: int) -> str:
+    return (
+        f"a worker process died {times} time(s) (killed, or out of memory) with {tasks} task(s) "
+        "unfinished; the finished ones are kept in the job's checkpoint: run the same command "
+        "again to resume"
+    )
 
 
 def worker_id() -> str:
@@ -142,28 +165,58 @@ class ProcessExecutor(Executor):
             )
         self.workers = int(workers)
         self.start_method = start_method
+        self.max_restarts = MAX_RESTARTS
+        self.restarts = 0  # pool restarts after a lost worker, over the executor's life
         context = multiprocessing.get_context(start_method)
         if preload and start_method == "forkserver":
             context.set_forkserver_preload(list(preload))
+        self._pool_kwargs = dict(
+            max_workers=self.workers,
+            mp_context=context,
+            initializer=initializer,
+            initargs=initargs,
+        )
         self._pool: concurrent.futures.ProcessPoolExecutor | None = (
-            concurrent.futures.ProcessPoolExecutor(
-                max_workers=self.workers,
-                mp_context=context,
-                initializer=initializer,
-                initargs=initargs,
-            )
+            concurrent.futures.ProcessPoolExecutor(**self._pool_kwargs)
         )
 
+    def _restart(self) -> None:
+        """A new pool in place of a broken one (a worker died)."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+        self._pool = concurrent.futures.ProcessPoolExecutor(**self._pool_kwargs)
+        self.restarts += 1
+
     def map_as_completed(self, fn, xs):
+        """``(index, fn(xs[index]))`` as results arrive; tasks lost with a dead worker are
+        submitted again to a new pool (at most ``max_restarts`` times, then
+        :class:`WorkerLostError`). Every index is yielded exactly once."""
         if self._pool is None:
             raise RuntimeError("executor is closed")
-        futures = {self._pool.submit(fn, x): i for i, x in enumerate(xs)}
-        try:
-            for future in concurrent.futures.as_completed(futures):
-                yield futures[future], future.result()
-        finally:
-            for future in futures:
-                future.cancel()
+        xs = list(xs)
+        pending = set(range(len(xs)))
+        lost = 0
+        while pending:
+            try:
+                futures = {self._pool.submit(fn, xs[i]): i for i in sorted(pending)}
+            except concurrent.futures.BrokenExecutor:
+                futures = {}
+            try:
+                for future in concurrent.futures.as_completed(futures):
+                    try:
+                        value = future.result()
+                    except concurrent.futures.BrokenExecutor:
+                        continue  # its worker died: submitted again below
+                    pending.discard(futures[future])
+                    yield futures[future], value
+            finally:
+                for future in futures:
+                    future.cancel()
+            if pending:
+                lost += 1
+                if lost > self.max_restarts:
+                    raise WorkerLostError(_lost_message(len(pending), lost))
+                self._restart()
 
     def close(self) -> None:
         if self._pool is not None:
@@ -172,6 +225,12 @@ class ProcessExecutor(Executor):
 
     def __repr__(self) -> str:
         return f"ProcessExecutor(workers={self.workers}, start_method={self.start_method!r})"
+
+
+def _allowed_failures() -> int:
+    import dask
+
+    return int(dask.config.get("distributed.scheduler.allowed-failures", 3))
 
 
 class DaskExecutor(Executor):
@@ -186,11 +245,19 @@ class DaskExecutor(Executor):
     workers : int
         Local cluster size (ignored with a scheduler address, where ``workers`` reports the
         number of workers connected at start).
+    connect_timeout_s : float
+        How long to try to reach a scheduler address before ``ConnectionError``.
     """
 
     kind = "dask"
 
-    def __init__(self, scheduler: str | None = None, workers: int = 1, **cluster_kwargs: Any):
+    def __init__(
+        self,
+        scheduler: str | None = None,
+        workers: int = 1,
+        connect_timeout_s: float = 20.0,
+        **cluster_kwargs: Any,
+    ):
         import logging
 
         from distributed import Client, LocalCluster
@@ -209,7 +276,11 @@ class DaskExecutor(Executor):
             self._client = Client(self._cluster)
             self.workers = int(workers)
         else:
-            self._client = Client(scheduler)
+            try:
+                self._client = Client(scheduler, timeout=connect_timeout_s)
+            except (OSError, TimeoutError) as err:
+                message = f"Dask scheduler {scheduler}: cannot connect ({err})"
+                raise ConnectionError(message) from None
             self.workers = max(1, len(self._client.scheduler_info().get("workers", {})))
         self.address = self._client.scheduler.address
 
@@ -218,7 +289,10 @@ class DaskExecutor(Executor):
         return self._client
 
     def map_as_completed(self, fn, xs):
-        from distributed import as_completed
+        """``(index, fn(xs[index]))`` as results arrive. A task whose worker dies is run again
+        by the scheduler on another worker (the nanny of a ``LocalCluster`` starts a new one);
+        after the scheduler's ``allowed-failures`` it is :class:`WorkerLostError`."""
+        from distributed import KilledWorker, as_completed
 
         if self._client is None:
             raise RuntimeError("executor is closed")
@@ -230,6 +304,8 @@ class DaskExecutor(Executor):
         try:
             for future, value in as_completed(futures, with_results=True):
                 yield index[future.key], value
+        except KilledWorker as err:  # the scheduler gave up on a task after its allowed failures
+            raise WorkerLostError(f"{_lost_message(1, 1 + _allowed_failures())} ({err})") from None
         finally:
             for future in futures:
                 future.cancel()

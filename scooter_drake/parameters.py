@@ -402,11 +402,14 @@ class ParameterSet:
     def to_yaml(self, path: str | Path | None = None) -> str:
         """YAML text ``{parameters: [{name, path, lower, upper, ...}, ...]}``.
 
-        Also written to ``path`` when given.
+        Also written to ``path`` (atomically) when given.
         """
         text = yaml.safe_dump(self.to_dict(), sort_keys=False)
         if path is not None:
-            Path(path).write_text(text)
+            from scooter_drake.io import atomic_write
+
+            with atomic_write(path) as handle:
+                handle.write(text)
         return text
 
     @classmethod
@@ -414,29 +417,48 @@ class ParameterSet:
         """Read a parameter set from a YAML file path or YAML text.
 
         The document is either a list of parameter mappings or a mapping with key
-        ``parameters`` holding that list; unknown keys in a parameter raise ``ValueError``.
+        ``parameters`` holding that list; unknown or missing keys in a parameter, a key written
+        twice and YAML syntax errors raise ``ValueError`` naming the file and the entry.
         """
-        text: str
+        from scooter_drake import yaml_io
+
         if isinstance(source, Path) or (
             isinstance(source, str) and "\n" not in source and Path(source).is_file()
         ):
-            text = Path(source).read_text()
+            where = str(source)
+            data = yaml_io.load(source)
         else:
-            text = str(source)
-        data = yaml.safe_load(text)
+            where = "parameter YAML"
+            data = yaml_io.parse(str(source), where)
         if isinstance(data, Mapping):
-            if "parameters" not in data:
-                raise ValueError("parameter YAML mapping must have a 'parameters' list")
+            unknown = sorted(set(data) - {"parameters"})
+            if "parameters" not in data or unknown:
+                raise ValueError(
+                    f"{where}: a parameter YAML mapping holds one key, 'parameters' (a list)"
+                    + (f"; unknown key(s) {unknown}" if unknown else "")
+                )
             data = data["parameters"]
-        if not isinstance(data, list):
-            raise ValueError("parameter YAML must hold a list of parameters")
-        known = {f.name for f in dataclasses.fields(Parameter)}
+        if not isinstance(data, list) or not data:
+            raise ValueError(f"{where}: expected a non-empty list of parameters, got {data!r}")
+        fields = dataclasses.fields(Parameter)
+        known = {f.name for f in fields}
+        required = [f.name for f in fields if f.default is dataclasses.MISSING]
         items = []
         for i, entry in enumerate(data):
+            label = f"{where}: parameter #{i}"
             if not isinstance(entry, Mapping):
-                raise ValueError(f"parameter #{i} in YAML is not a mapping: {entry!r}")
-            unknown = set(entry) - known
+                raise ValueError(f"{label} is not a mapping: {entry!r}")
+            unknown = sorted(set(entry) - known)
             if unknown:
-                raise ValueError(f"parameter #{i} in YAML has unknown keys {sorted(unknown)}")
-            items.append(Parameter(**entry))
-        return cls(items)
+                raise ValueError(f"{label} has unknown keys {unknown}; known: {sorted(known)}")
+            missing = [k for k in required if k not in entry]
+            if missing:
+                raise ValueError(f"{label} lacks the key(s) {missing}")
+            try:
+                items.append(Parameter(**entry))
+            except ValueError as err:
+                raise ValueError(f"{label}: {err}") from None
+        try:
+            return cls(items)
+        except ValueError as err:
+            raise ValueError(f"{where}: {err}") from None

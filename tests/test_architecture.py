@@ -16,7 +16,7 @@ PACKAGE = pathlib.Path(__file__).resolve().parent.parent / "scooter_drake"
 # Bottom to top; a module may import modules of its own layer or below. Entries are module
 # names relative to the package; "x.*" stands for every module of the sub-package x.
 LAYERS = (
-    ("schema", "io"),
+    ("schema", "io", "yaml_io"),
     (
         "models.*",
         "systems.*",
@@ -39,7 +39,7 @@ LAYERS = (
     ("executors", "runs.rig", "modes", "modes.*", "evaluation.*"),
     ("tuning.*", "sweep", "sweep.*"),
     ("diagnosis.*",),
-    ("cli",),
+    ("cli", "cli_checks"),
 )
 
 

@@ -18,7 +18,7 @@ three candidates to keep the default run short; the drag + brake pair is offered
 import json
 
 import pytest
-from truth_rigs import braking_drag, controlled_rig, lever_drag, short, viscous
+from truth_rigs import braking_drag, controlled_rig, lever_drag, proof_line, short, viscous
 
 from scooter_drake.diagnosis.report import diagnose
 
@@ -43,6 +43,7 @@ def run_case(tmp_path_factory, effects, candidates=CANDIDATES, **kwargs):
     kwargs.setdefault("workers", 2)
     kwargs.setdefault("max_effects", 1)  # one forward step (the pair test takes two)
     result = diagnose(data, out, model=short(), candidates=candidates, progress=False, **kwargs)
+    proof_line(f"controlled {'+'.join(effects) or 'null'} ({len(candidates)} candidates)", result)
     return result, out
 
 
@@ -166,6 +167,7 @@ def truth_only_case(tmp_path_factory, hook):
     diagnosis = diagnose(
         data, out, model=short(), candidates=CANDIDATES, progress=False, workers=2, max_effects=1
     )
+    proof_line(f"truth-only {hook.__name__}", diagnosis)
     return diagnosis, json.loads((out / "verdict.json").read_text())
 
 

@@ -6,12 +6,12 @@ cruise speed sd 0.3 m/s, trigger offset) and default sensors (noise, per-run bia
 quantisation) on a campaign of 3 levels x 3 repetitions; the model is the base lumped model,
 the onsets come from the metadata (a lever switch); the cruise speed is fitted per run as a
 nuisance (``match_speeds``, the default). Expected values are the injected ones; the size
-tolerance is the issue's 20 %. One library case runs by default, the others with ``-m slow``
-(about three minutes each).
+tolerance is the issue's 20 %. Every case runs with ``-m slow`` (4-5 minutes each on 2
+cores; the default suite keeps the controlled-rig cases of tests/test_diagnosis.py).
 """
 
 import pytest
-from truth_rigs import short
+from truth_rigs import proof_line, short
 
 from scooter_drake.diagnosis.report import diagnose
 from scooter_drake.runs.rig import RigConfig, run_rig
@@ -25,7 +25,7 @@ LIBRARY_CASES = {
     "brake": {"brake_actuation": {"dead_time_s": 0.04, "time_constant_s": 0.08}},
     "friction": {"road_friction": {"level": 0.7}},
 }
-DEFAULT_RUN = ("drag",)
+DEFAULT_RUN = ()  # each case takes 4-5 min on 2 cores: all behind the slow marker
 
 
 def campaign(tmp_path_factory, truth, hooks=()):
@@ -39,7 +39,12 @@ def run_diagnosis(tmp_path_factory, truth, **kwargs):
     data = campaign(tmp_path_factory, truth)
     out = tmp_path_factory.mktemp("report")
     kwargs.setdefault("candidates", CANDIDATES)
-    return diagnose(data, out, model=short(), progress=False, workers=2, max_effects=1, **kwargs)
+    diagnosis = diagnose(
+        data, out, model=short(), progress=False, workers=2, max_effects=1, **kwargs
+    )
+    tyre = "other tyre " if "other_tyre" in truth.model.tyre_file else ""
+    proof_line(f"default variation {tyre}{'+'.join(truth.effects) or 'null'}", diagnosis)
+    return diagnosis
 
 
 @pytest.mark.parametrize(
@@ -80,13 +85,33 @@ def other_tyre_file(folder):
 @pytest.mark.slow
 def test_structurally_different_tyre_truth_is_not_explained(tmp_path_factory):
     """The truth's tyre follows another slip curve than the model's, nothing else injected: no
-    library effect may be claimed as the explanation (road_friction scales the peak only).
-
-    Not yet passing, so not asserted here: with drag also injected, the tyre mismatch biases
-    the drag fit to its bound (C_d A 1.5 m^2, rejected as implausible); the issue's model-
-    discrepancy baseline is what it needs (docs/results/diagnosis-proofs.md)."""
+    library effect may be claimed as the explanation (road_friction scales the peak only)."""
     truth = short()
     truth.model.tyre_file = str(other_tyre_file(tmp_path_factory.mktemp("tyre")))
     diagnosis = run_diagnosis(tmp_path_factory, truth)
     assert diagnosis.verdict != "explained", (diagnosis.chosen, diagnosis.record_after)
     assert not diagnosis.adequate
+
+
+@pytest.mark.slow
+def test_library_effect_found_under_a_structurally_different_tyre_truth(tmp_path_factory):
+    """The same tyre truth with a drag area of 0.6 m^2: drag is found within 20 % (it is sized
+    on the record before the onset, where the tyre's slip curve barely matters), and the
+    verdict does not call the record explained (the tyre law stays unexplained)."""
+    truth = short()
+    truth.model.tyre_file = str(other_tyre_file(tmp_path_factory.mktemp("tyre")))
+    truth.effects = LIBRARY_CASES["drag"]
+    diagnosis = run_diagnosis(tmp_path_factory, truth)
+    assert diagnosis.chosen == ("aero_drag",), diagnosis.table
+    fitted = diagnosis.augmented.effects["aero_drag"]["cda_m2"]
+    assert fitted == pytest.approx(0.6, rel=0.20), fitted
+    assert diagnosis.verdict == "partly_explained" and not diagnosis.adequate
+
+
+@pytest.mark.slow
+def test_null_control_with_scatter_reports_nothing(tmp_path_factory):
+    """Nothing injected, scatter and sensor biases on: nothing found, and the model adequate
+    (the run-to-run scatter is the floor, not an effect)."""
+    diagnosis = run_diagnosis(tmp_path_factory, short())
+    assert diagnosis.chosen == () and diagnosis.verdict == "nothing_found", diagnosis.table
+    assert diagnosis.adequate, diagnosis.record_before

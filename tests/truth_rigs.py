@@ -96,3 +96,28 @@ def viscous(builder, plant, systems):
 
 def braking_drag(builder, plant, systems):
     add_truth_force(builder, plant, systems, braking_drag_law)
+
+
+def proof_line(case: str, diagnosis) -> str:
+    """One line of the proofs table (printed; ``pytest -s`` shows it): verdict, what was
+    chosen with its fitted values, the residual over its floor before and after, the
+    rejected candidates, and the law closed in the loop."""
+    chosen = ", ".join(
+        f"{name} " + " ".join(f"{v:.4g}" for v in diagnosis.augmented.effects[name].values())
+        for name in diagnosis.chosen
+    )
+    rejected = ", ".join(f"{r['effect']} {r['reason']}" for r in diagnosis.rejected)
+    loop = diagnosis.law_loop
+    law = (
+        " ".join(f"{t}={c:.3g}" for t, c in loop.coefficients.items())
+        + f" fit -{loop.fit_drop_percent:.0f}% held -{loop.held_drop_percent:.0f}%"
+        if loop is not None
+        else ""
+    )
+    line = (
+        f"[proof] {case} | {diagnosis.verdict} | {chosen or 'none'} | "
+        f"{diagnosis.before_over_floor:.3g} -> {diagnosis.remaining_over_floor:.3g} "
+        f"({' '.join(diagnosis.worst)}) | {rejected or '-'} | {law or '-'}"
+    )
+    print("\n" + line)
+    return line

@@ -46,17 +46,19 @@ class Evidence:
     before: pd.DataFrame  # whole-record residual table of the base model
     current: pd.DataFrame  # ... of the model the selection stands on
     rejected: list = dataclasses.field(default_factory=list)  # dicts, see :meth:`check`
+    executor: object = None  # the runs' simulations run in parallel on it (None: in process)
 
     @classmethod
-    def of(cls, model: SimulationConfig, runs, signals, noise, speed_factor) -> Evidence:
-        frames = simulate_records(model, runs, speed_factor)
+    def of(cls, model: SimulationConfig, runs, signals, noise, speed_factor, executor=None):
+        """The evidence of a campaign, with the whole-record table of the base ``model``."""
+        frames = simulate_records(model, runs, speed_factor, executor)
         floors = make_floors(frames, runs, signals, noise)
         table = record_residuals(frames, runs, signals, floors)
-        return cls(list(runs), list(signals), speed_factor, floors, table, table)
+        return cls(list(runs), list(signals), speed_factor, floors, table, table, [], executor)
 
     def table(self, config: SimulationConfig) -> pd.DataFrame:
         """Whole-record residual table of ``config``."""
-        frames = simulate_records(config, self.runs, self.speed_factor)
+        frames = simulate_records(config, self.runs, self.speed_factor, self.executor)
         return record_residuals(frames, self.runs, self.signals, self.floors)
 
     def check(self, name: str, result, on_top: SimulationConfig) -> pd.DataFrame | None:

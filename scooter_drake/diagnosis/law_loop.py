@@ -204,17 +204,18 @@ def close_law_loop(
     fit_runs, held_runs = tuple(fit_runs), tuple(held_runs)
     runs = fit_runs + held_runs
     signals = tuple(s for s in signals if all(s in r.data for r in runs))
-    base = EffectModel(base_config, (), None, fit_runs, noise, signals)
-    base.speed_factor = dict(speed_factor or {})
-    fit_before = base.score_at(np.zeros(0))
-    held_before = base.score_at(np.zeros(0), held_runs) if held_runs else None
     height = (1.0 if height_fraction is None else height_fraction) if fit_height else None
     parameters = _search_parameters(law, search_span, height)
     placed = _with_effect(base_config, height_fraction)  # the fixed height, coefficients 0
     placed_height = float(placed.effects[EFFECT][HEIGHT_PARAMETER])
-    model = EffectModel(placed, (EFFECT,), parameters, fit_runs, noise, signals)
+    record = not any(t.startswith("brake") for t in law.terms)  # lever-gated: the window
+    model = EffectModel(placed, (EFFECT,), parameters, fit_runs, noise, signals, record=record)
+    base = EffectModel(base_config, (), None, fit_runs, noise, signals, record=record)
+    base.speed_factor = dict(speed_factor or {})
+    fit_before = base.score_at(np.zeros(0))
+    held_before = base.score_at(np.zeros(0), held_runs) if held_runs else None
     model.speed_factor = dict(base.speed_factor)
-    model.share_cruise_states(base).prepare(runs)
+    model.share_cruise_states(base).share_cells(base).prepare(runs)
     result = fit_candidate(model, held_runs, max_evaluations=max_evaluations)
     fitted = dict(zip(result.names, result.x, strict=True))
     return LawLoopResult(

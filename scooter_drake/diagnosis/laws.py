@@ -2,8 +2,13 @@
 
 :func:`best_subset_residual_law` is an exhaustive best-subset regression (not SINDy / STLSQ:
 every subset of at most ``max_terms`` candidate terms is fitted by ordinary least squares and
-scored), of one residual (measured - simulated, aligned at each run's onset, times ``scale``:
-the total mass [kg] turns the a_x residual [m/s^2] into the longitudinal residual force [N]).
+scored; why not PySINDy's sequentially thresholded least squares: with the 8 terms below and
+laws of at most 3, the exhaustive search is exact and costs a few hundred small least-squares
+solves, while STLSQ's threshold is one more tuning parameter that would itself need the
+cross-validation across runs done here, and its thresholding of correlated terms such as ``v``
+and ``v^2`` is order-dependent), of one residual (measured - simulated, aligned at each run's
+onset, times ``scale``: the total mass [kg] turns the a_x residual [m/s^2] into the
+longitudinal residual force [N]).
 
 * **window** - from ``start_s`` [s] after the onset (past the onset transient, whose residual
   is timing) to ``end_s`` [s] or until the simulated speed falls below ``min_speed_mps`` [m/s]

@@ -84,7 +84,20 @@ class Diagnosis:
     law_loop_note: str = ""  # why no law was closed, when the model is not adequate
 
 
-def _split(runs, fit_levels):
+def _split(runs, fit_levels=None):
+    """(fitting runs, held-out runs). ``fit_levels`` given: the runs of those levels are fitted
+    on, the others held out. None (the default): the first repetition of every level is fitted
+    on and the others held out (validation across runs: an effect is sized on every braking
+    intensity, not only on the one where the model's tyre or brake law is most stretched, at
+    the cost of one run a level), or, when a level has a single run, the heavy level."""
+    if fit_levels is None:
+        by_level: dict = {}
+        for run in runs:
+            by_level.setdefault(run.braking_level, []).append(run)
+        if all(len(group) >= 2 for group in by_level.values()):
+            fit = [group[0] for group in by_level.values()]
+            return fit, [r for r in runs if r not in fit]
+        fit_levels = {"heavy"}
     fit = [r for r in runs if level_name(r.braking_level) in fit_levels]
     held = [r for r in runs if level_name(r.braking_level) not in fit_levels]
     if not fit:
@@ -190,7 +203,7 @@ def _prepare_campaign(raw, model, signals, fit_levels, onset, match_speeds) -> _
         prepare_run(r, present, body_cutoff_hz=None, onset_from_metadata=measured_onsets)
         for r in raw
     ]
-    fit, held = _split(runs, set(fit_levels))
+    fit, held = _split(runs, None if fit_levels is None else set(fit_levels))
     noise = NoiseFloor.from_runs(runs, present)
     if not measured_onsets:  # detected onsets: align them once on the base model
         aligner = EffectModel(model, (), None, tuple(fit), noise, tuple(present))
@@ -227,6 +240,8 @@ def _forward_selection(
     workers,
     max_evaluations,
     progress,
+    executor=None,
+    checkpoint=None,
 ) -> tuple[_Selection, dict]:
     """Add the best significant candidate, rank the rest on top of it, up to ``max_effects``.
 
@@ -251,6 +266,8 @@ def _forward_selection(
             progress=progress,
             refine=False,
             speed_factor=campaign.speed_factor,
+            executor=executor,
+            checkpoint=checkpoint,
         )
         scores = scores or round_scores  # the base model's scores (first round)
         tables.append(table)
@@ -318,7 +335,7 @@ def diagnose(
     out_dir,
     *,
     model: SimulationConfig | None = None,
-    fit_levels=("heavy",),
+    fit_levels=None,
     candidates=None,
     signals=DEFAULT_SIGNALS,
     workers: int = 2,
@@ -328,6 +345,7 @@ def diagnose(
     match_speeds: bool = True,
     overwrite: bool = False,
     progress: bool = True,
+    scheduler: str | None = None,
 ) -> Diagnosis:
     """Run the whole diagnosis of ``model`` on ``dataset`` and write the report to ``out_dir``.
 
@@ -342,7 +360,16 @@ def diagnose(
     again with every candidate on (its cruise-speed change is then no evidence, as the rider's
     or the motor's speed setting scatters from run to run; the effect shows in the acceleration
     and the braking).
+
+    The candidate fits run on ``workers`` local processes or on the Dask cluster at
+    ``scheduler`` (``tcp://host:8786``). Each finished fit is checkpointed in
+    ``<out_dir>/checkpoint/`` (:mod:`~scooter_drake.diagnosis.checkpoint`): a killed diagnosis
+    run again with the same arguments resumes with the fits it had finished; the checkpoint is
+    removed once the report is written.
     """
+    from scooter_drake.diagnosis.checkpoint import FitCheckpoint
+    from scooter_drake.executors import make_executor
+
     start = time.perf_counter()
     out_dir = Path(out_dir)
     if (out_dir / "report.md").exists() and not overwrite:
@@ -353,29 +380,27 @@ def diagnose(
     model, model_choice = choose_model(raw, model)
     campaign = _prepare_campaign(raw, model, signals, fit_levels, onset, match_speeds)
     c = campaign
-    evidence = Evidence.of(model, c.runs, c.signals, c.noise, c.speed_factor)
-    selection, results_of = _forward_selection(
-        model,
-        campaign,
-        candidates,
-        evidence,
-        max_effects=max_effects,
-        workers=workers,
-        max_evaluations=max_evaluations,
-        progress=progress,
-    )
-    _final_check(model, selection, results_of, campaign, max_evaluations)
-    paper_runs, cost_signals, before, after = _before_after(model, selection, campaign)
-    diagnosis = _diagnosis_of(model, selection, campaign, evidence, before, after)
+    checkpoint = FitCheckpoint(out_dir / "checkpoint")
+    with make_executor(workers=workers, scheduler=scheduler) as executor:
+        evidence = Evidence.of(model, c.runs, c.signals, c.noise, c.speed_factor, executor)
+        selection, results_of = _forward_selection(
+            model, campaign, candidates, evidence, max_effects=max_effects, workers=workers,
+            max_evaluations=max_evaluations, progress=progress, executor=executor,
+            checkpoint=checkpoint,
+        )  # fmt: skip
+        _final_check(model, selection, results_of, campaign, max_evaluations)
+        paper_runs, cost_signals, before, after = _before_after(model, selection, campaign)
+        diagnosis = _diagnosis_of(model, selection, campaign, evidence, before, after)
     if not diagnosis.adequate:
         diagnosis.law_loop, diagnosis.law_loop_note = _close_force_law(
             model, diagnosis, campaign, max_evaluations
         )
     diagnosis.model_choice = model_choice
     diagnosis.wall_time_s = time.perf_counter() - start
-    base_fit, base_held = selection.scores
+    base_fit, base_held = selection.scores[False]  # the braking window's
     fit, held = campaign.fit, campaign.held
     write_report(diagnosis, out_dir, fit, held, base_fit, base_held, paper_runs, cost_signals)
+    checkpoint.remove()
     return diagnosis
 
 

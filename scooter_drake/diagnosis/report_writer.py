@@ -29,8 +29,15 @@ if TYPE_CHECKING:
     from scooter_drake.diagnosis.report import Diagnosis
 
 
-def error_table(before: dict, after: dict, fit_levels) -> pd.DataFrame:
-    """Before/after per level: Eq. 4-9 total, mean Pearson R, RMS per signal."""
+def _runs_label(level, fit_levels, held_levels) -> str:
+    if level in fit_levels:
+        return "fit + held-out" if level in held_levels else "fit"
+    return "held-out"
+
+
+def error_table(before: dict, after: dict, fit_levels, held_levels=()) -> pd.DataFrame:
+    """Before/after per level: Eq. 4-9 total, mean Pearson R, RMS per signal; ``runs``: whether
+    the level's runs were fitted on, held out, or both (a repetition held out)."""
     rows = []
     for label, tables in (("before", before), ("after", after)):
         totals = tables["totals"].set_index("level")["total_eps"]
@@ -40,7 +47,7 @@ def error_table(before: dict, after: dict, fit_levels) -> pd.DataFrame:
             row = {
                 "model": label,
                 "level": level,
-                "runs": "fit" if level in fit_levels else "held-out",
+                "runs": _runs_label(level, fit_levels, held_levels),
                 "Eq. 4-9 total": total,
                 "mean Pearson R": level_rows.pearson_r.mean(),
             }
@@ -83,7 +90,8 @@ def write_report(
     """
     out_dir.mkdir(parents=True, exist_ok=True)
     fit_levels = {level_name(r.braking_level) for r in fit}
-    errors = error_table(d.before, d.after, fit_levels)
+    held_levels = {level_name(r.braking_level) for r in held}
+    errors = error_table(d.before, d.after, fit_levels, held_levels)
     _write_tables(d, out_dir, errors)
     with atomic_write(out_dir / "augmented.yaml") as handle:
         handle.write(
@@ -234,11 +242,14 @@ def _verdict_lines(d: Diagnosis) -> list[str]:
             "",
         ]
         if d.chosen and d.joint_fit is not None:
-            law_rss, chosen_rss = d.law_loop.fit_after.rss_w, d.joint_fit.rss_w
-            better = "better" if law_rss < chosen_rss else "worse"
+            # each against the base model scored the same way (window or whole record)
+            law = 100 * (1 - d.law_loop.fit_after.rss_w / d.law_loop.fit_before.rss_w)
+            rows = d.table.set_index("effect")
+            chosen = float(rows.loc[d.chosen[0], "fit error drop [%]"])
+            better = "better" if law > chosen else "worse"
             lines += [
                 f"The law on the base model fits the fitting runs {better} than "
-                f"{' + '.join(d.chosen)} (RSS_w {law_rss:.4g} against {chosen_rss:.4g})"
+                f"{d.chosen[0]} (error drop {law:.0f} % against {chosen:.0f} %)"
                 + ("; the chosen effect may stand in for it." if better == "better" else "."),
                 "",
             ]

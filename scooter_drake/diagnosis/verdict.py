@@ -42,7 +42,7 @@ import pandas as pd
 
 from scooter_drake.config import SimulationConfig
 from scooter_drake.diagnosis.phases import phase_labels
-from scooter_drake.schema import TIME
+from scooter_drake.schema import LOCK_OMEGA_RADPS, TIME
 
 # Phases of the whole record, and the labels of phase_labels each one pools.
 RECORD_PHASES = {
@@ -56,17 +56,43 @@ ADEQUATE_RATIO = 2.0  # residual RMS within twice its floor: at the floor
 REFUTE_FLOOR_VARIANCES = 1.0  # a candidate may not add more mean-square residual than this
 MIN_SAMPLES = 40  # (signal, phase) cells with fewer samples over all runs are not judged
 VERDICTS = ("explained", "partly_explained", "nothing_found")
+ONSET_TAIL_S = 0.05  # a record "until the onset" ends this long after it [s]
+RECORD_STANDSTILL_S = 2.0  # standstill simulated before the throttle [s]
+RECORD_AFTER_STOP_S = 2.0  # braking simulated past the run's measured stop [s]
 
 
-def record_config(config: SimulationConfig, run, speed_factor: float | None = None):
-    """``config`` over the whole record of ``run``: its onset time, lever level, cruise speed.
+def _braking_span(config: SimulationConfig, run) -> float:
+    """The braking simulated for ``run``: to its measured stop plus RECORD_AFTER_STOP_S (the
+    stop: the last sample where a wheel spins faster than the lock threshold), at most the
+    model's."""
+    t = run.data[TIME].to_numpy() - float(run.t_brake_s)
+    wheels = [w for w in ("omega_front_radps", "omega_rear_radps") if w in run.data]
+    if not wheels:
+        return config.maneuver.braking_s
+    spinning = np.any([np.abs(run.data[w].to_numpy()) > LOCK_OMEGA_RADPS for w in wheels], axis=0)
+    after = np.flatnonzero(spinning & (t > 0.0))
+    stop = t[after[-1]] if len(after) else 0.0
+    return float(min(config.maneuver.braking_s, stop + RECORD_AFTER_STOP_S))
+
+
+def record_config(
+    config: SimulationConfig, run, speed_factor: float | None = None, until_onset: bool = False
+):
+    """``config`` over the whole record of ``run``: its onset time, lever level, cruise speed
+    (``until_onset``: the record up to just after the braking onset).
 
     The onset moves by lengthening the acceleration phase (the motor's speed control holds the
-    cruise speed after it), as the virtual rig does for the truth.
+    cruise speed after it), as the virtual rig does for the truth. Nothing moves at standstill
+    or once stopped, so neither is simulated longer than it tells: the standstill is cut to
+    :data:`RECORD_STANDSTILL_S` (:func:`_record_frame` moves the frame's time to the run's),
+    the braking ends :data:`RECORD_AFTER_STOP_S` after the run's measured stop; the samples
+    outside the simulated span are not compared.
     """
     out = copy.deepcopy(config)
+    out.maneuver.braking_s = ONSET_TAIL_S if until_onset else _braking_span(config, run)
     out.numerics.log_period_s = out.numerics.time_step_s
     shift = float(run.t_brake_s) - out.maneuver.t_brake_s
+    out.maneuver.standstill_s = min(out.maneuver.standstill_s, RECORD_STANDSTILL_S)
     if out.maneuver.acceleration_s + shift <= out.maneuver.throttle_ramp_s:
         raise ValueError(
             f"run {run.run_id}: braking onset t_b = {run.t_brake_s:.3f} s is earlier than the "
@@ -80,40 +106,67 @@ def record_config(config: SimulationConfig, run, speed_factor: float | None = No
     return out
 
 
-def simulate_records(config: SimulationConfig, runs, speed_factor: dict | None = None) -> dict:
+def simulate_records(
+    config: SimulationConfig,
+    runs,
+    speed_factor: dict | None = None,
+    executor=None,
+    until_onset: bool = False,
+) -> dict:
     """The whole-record simulation of ``config`` for each run, by run id (never raises on a
-    diverging model: a diverged run's frame is None).
+    diverging model: a diverged run's frame is None); the runs in parallel on ``executor``
+    (:func:`scooter_drake.executors.make_executor`) when given.
 
     With ``speed_factor`` (matched cruise speeds), each run's cut-off is rescaled once more by
     the measured over the simulated speed just before the onset, so that the model, whatever
     effects it carries, cruises at the run's speed: the cruise speed is a per-run nuisance
     (as in :meth:`~scooter_drake.diagnosis.attribution.EffectModel.simulate`).
     """
+    jobs = [(config, run, (speed_factor or {}).get(run.run_id), until_onset) for run in runs]
+    frames = executor.map(_record_frame, jobs) if executor is not None else map(_record_frame, jobs)
+    return {run.run_id: frame for run, frame in zip(runs, frames, strict=True)}
+
+
+def _record_frame(job):
+    """The whole-record frame of one (config, run, cut-off factor or None, until onset), or
+    None."""
     from scooter_drake.simulate import SimulationDivergedError, simulate
 
-    frames = {}
-    for run in runs:
-        factor = (speed_factor or {}).get(run.run_id)
-        try:
-            frame = simulate(record_config(config, run, factor))
-            if factor is not None:
-                factor *= speed_ratio(frame, float(run.t_brake_s), run)
-                frame = simulate(record_config(config, run, factor))
-        except SimulationDivergedError:
-            frame = None
-        frames[run.run_id] = frame
-    return frames
+    config, run, factor, until_onset = job
+    removed = config.maneuver.standstill_s - min(config.maneuver.standstill_s, RECORD_STANDSTILL_S)
+    try:
+        frame = simulate(record_config(config, run, factor, until_onset))
+        frame[TIME] += removed
+        if factor is not None:
+            factor *= speed_ratio(frame, float(run.t_brake_s), run)
+            frame = simulate(record_config(config, run, factor, until_onset))
+            frame[TIME] += removed
+    except SimulationDivergedError:
+        return None
+    return frame
+
+
+def speed_wheel(data: pd.DataFrame) -> str | None:
+    """The wheel whose spin rate measures the scooter's speed before the onset: the rear one,
+    free-rolling (the front hub motor drives the front wheel, whose speed carries the drive
+    slip, and the drive slip depends on a tyre law the model may get wrong), else the front."""
+    for wheel in ("omega_rear_radps", "omega_front_radps"):
+        if wheel in data:
+            return wheel
+    return None
 
 
 def speed_ratio(frame: pd.DataFrame, t_b_sim: float, run) -> float:
-    """Measured over simulated front wheel speed in the 0.25 s before each one's onset (1 if
-    undefined): the factor on the motor cut-off that brings the model to the run's speed."""
-    if "omega_front_radps" not in run.data or "omega_front_radps" not in frame:
+    """Measured over simulated speed (:func:`speed_wheel`) in the 0.25 s before each one's
+    onset (1 if undefined): the factor on the motor cut-off that brings the model to the run's
+    speed."""
+    wheel = speed_wheel(run.data)
+    if wheel is None or wheel not in frame:
         return 1.0
     t_sim = frame[TIME] - t_b_sim
     t_meas = run.data[TIME] - run.t_brake_s
-    sim = frame.omega_front_radps[(t_sim > -0.3) & (t_sim < -0.05)].mean()
-    meas = run.data.omega_front_radps[(t_meas > -0.3) & (t_meas < -0.05)].mean()
+    sim = frame[wheel][(t_sim > -0.3) & (t_sim < -0.05)].mean()
+    meas = run.data[wheel][(t_meas > -0.3) & (t_meas < -0.05)].mean()
     ratio = float(meas / sim) if sim else math.nan
     return ratio if math.isfinite(ratio) and ratio > 0 else 1.0
 
@@ -201,12 +254,14 @@ def record_residuals(frames: dict, runs, signals, floors: Floors) -> pd.DataFram
             if signal not in run.data or (frame is not None and signal not in frame):
                 continue
             measured = run.data[signal].to_numpy()
+            inside = np.ones(len(times), dtype=bool)
             if frame is None:
                 residual = np.full(len(times), np.inf)
             else:
                 residual = measured - np.interp(times, frame[TIME], frame[signal])
+                inside = (times >= frame[TIME].iloc[0]) & (times <= frame[TIME].iloc[-1])
             for phase in RECORD_PHASES:
-                mask = labels == phase
+                mask = (labels == phase) & inside
                 if not mask.any():
                     continue
                 cell = cells.setdefault((signal, phase), [0, 0.0, 0.0])

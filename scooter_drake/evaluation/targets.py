@@ -27,8 +27,8 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-import yaml
 
+from scooter_drake import yaml_io
 from scooter_drake.evaluation.cost import peak_features, saturated_ratio
 from scooter_drake.schema import LEVELS, TIME
 
@@ -267,7 +267,7 @@ def load_target_sets(path: str | Path | None = None) -> dict[str, TargetSet]:
     else:
         text = Path(path).read_text(encoding="utf-8")
         where = str(path)
-    doc = yaml.safe_load(text)
+    doc = yaml_io.parse(text, where)  # refuses duplicated keys, names line and column
     if not isinstance(doc, Mapping) or not isinstance(doc.get("target_sets"), Mapping):
         raise ValueError(f"{where}: expected a top-level mapping 'target_sets'")
     out: dict[str, TargetSet] = {}

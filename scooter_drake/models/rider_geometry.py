@@ -434,10 +434,10 @@ class RiderParams:
 
 
 def load_rider_params(path: str | pathlib.Path | None = None) -> RiderParams:
-    from pydrake.common.yaml import yaml_load_typed
+    from scooter_drake.yaml_io import load_typed
 
     path = model_path("rider_params.yaml") if path is None else pathlib.Path(path)
-    return yaml_load_typed(schema=RiderParams, filename=str(path))
+    return load_typed(RiderParams, path)
 
 
 def reference_posture(params: RiderParams | None = None, lumbar: bool = False) -> dict[str, float]:

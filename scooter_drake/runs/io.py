@@ -17,6 +17,8 @@ import numpy as np
 import pandas as pd
 import yaml
 
+from scooter_drake import yaml_io
+
 from .format import (
     DATA_EXTENSIONS,
     Run,
@@ -135,22 +137,17 @@ def read_metadata(path: str | Path) -> RunMetadata:
 
 
 def _load_yaml(path: Path) -> Any:
+    """The sidecar's data (:mod:`scooter_drake.yaml_io`: a key written twice is refused)."""
     try:
-        text = path.read_text(encoding="utf-8")
-    except UnicodeDecodeError as exc:
-        bad = exc.object[exc.start : exc.end]
-        raise RunFormatError(path, "sidecar", bad, "not UTF-8 text") from None
+        return yaml_io.load(path)
     except OSError as exc:
         raise RunFormatError(path, "sidecar", str(exc), "unreadable YAML file") from None
-    try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        row = None if mark is None else int(mark.line)
-        msg = "malformed YAML" + ("" if mark is None else f" (line {mark.line + 1})")
-        raise RunFormatError(path, "sidecar", str(exc).splitlines()[0], msg, row=row) from None
-    except (RecursionError, ValueError, TypeError) as exc:  # pathological documents
-        raise RunFormatError(path, "sidecar", type(exc).__name__, "malformed YAML") from None
+    except yaml_io.YamlError as exc:
+        if exc.key is not None:  # a key written twice
+            message = f"line {exc.line}: {exc.message}"
+            raise RunFormatError(path, str(exc.key), exc.value, message) from None
+        where = "" if exc.line is None else f" (line {exc.line}, column {exc.column})"
+        raise RunFormatError(path, "sidecar", exc.value, exc.message + where) from None
 
 
 def read_run(path: str | Path) -> Run:
@@ -292,6 +289,9 @@ def _format_csv(df: pd.DataFrame) -> str:
 def _atomic_write(target: Path, write) -> None:
     fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
     os.close(fd)
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; give the usual permissions
     try:
         write(Path(tmp))
         os.replace(tmp, target)

@@ -184,6 +184,17 @@ def run_rig(
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     plan = plan_campaign(config)
+    own = {f"{run.run_id}.{ext}" for run in plan for ext in (config.file_format, "yaml")}
+    foreign = sorted(
+        p.name
+        for p in out_dir.iterdir()
+        if p.is_file() and not p.name.startswith(".") and p.name not in own | {"dataset.yaml"}
+    )
+    if foreign:
+        raise FileExistsError(
+            f"{out_dir} holds other files ({', '.join(foreign[:3])}): the rig writes its data "
+            "set into a new or empty folder, never among other files"
+        )
     if not overwrite:
         existing = [
             out_dir / f"{run.run_id}.{ext}"

@@ -196,7 +196,7 @@ def check_time_base(
     dt = np.diff(t)
     if (dt < 0).any():
         row = _first_bad(dt < 0) + 1
-        msg = f"time not increasing (previous sample at {t[row - 1]!r} s)"
+        msg = f"time not increasing (previous sample at {float(t[row - 1])!r} s)"
         raise RunFormatError(file, TIME, float(t[row]), msg, row=row, time=float(t[row]))
     if (dt == 0).any():
         row = _first_bad(dt == 0) + 1

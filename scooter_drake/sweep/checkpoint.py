@@ -44,7 +44,13 @@ class RunLog:
                 handle.truncate(good_end)
                 handle.flush()
                 os.fsync(handle.fileno())
-        for number, line in enumerate(data[:good_end].decode("utf-8").splitlines(), start=1):
+        try:
+            text = data[:good_end].decode("utf-8")
+        except UnicodeDecodeError as err:
+            raise ValueError(
+                f"{self.path}: not UTF-8 text (byte {err.start}): not a run log"
+            ) from None
+        for number, line in enumerate(text.splitlines(), start=1):
             if not line.strip():
                 continue
             try:

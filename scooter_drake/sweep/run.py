@@ -242,13 +242,6 @@ def run_sweep(
     try:
         _check_log_matches_plan(log, plan)
         missing = [run for run in plan if run["run_id"] not in log.records]
-        bar = tqdm(
-            total=len(plan),
-            initial=len(plan) - len(missing),
-            desc="sweep",
-            unit="run",
-            disable=not progress,
-        )
         if missing:
             with make_executor(
                 workers=workers,
@@ -256,8 +249,14 @@ def run_sweep(
                 local_cluster=local_cluster,
                 preload=("scooter_drake.sweep",),  # forkserver imports Drake once
             ) as executor:
-                _run_missing(executor, spec, plan, missing, log, bar)
-        bar.close()
+                with tqdm(
+                    total=len(plan),
+                    initial=len(plan) - len(missing),
+                    desc="sweep",
+                    unit="run",
+                    disable=not progress,
+                ) as bar:
+                    _run_missing(executor, spec, plan, missing, log, bar)
         table = results_table(spec, plan, log.records)
     finally:
         log.close()

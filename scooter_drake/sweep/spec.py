@@ -53,7 +53,8 @@ import numpy as np
 import pandas as pd
 import yaml
 
-from scooter_drake.config import SimulationConfig, dump_config, validate
+from scooter_drake import yaml_io
+from scooter_drake.config import SimulationConfig, check_config, dump_config
 from scooter_drake.sweep.plan import build_config, plan_runs
 
 __all__ = [
@@ -106,6 +107,7 @@ _PARAMETER_KEYS = {
     "unit",
 }
 _BOUNDS = ("lower", "upper", "mean", "std")
+MAX_RUNS = 100_000  # runs of one sweep (a bigger plan is refused: split it)
 
 
 def _metric_names() -> tuple[str, ...]:
@@ -189,8 +191,6 @@ def _number(where: str, value: Any) -> float:
 def _load_base(base: Any, folder: Path, where: str) -> SimulationConfig:
     """The base config: defaults (None), a config YAML path (relative to ``folder``) or a
     mapping (validated, its effects checked)."""
-    from pydrake.common.yaml import yaml_load_typed
-
     from scooter_drake.effects import active_effects
     from scooter_drake.effects import load_checked_config as load_config
 
@@ -202,14 +202,20 @@ def _load_base(base: Any, folder: Path, where: str) -> SimulationConfig:
     if not isinstance(base, Mapping):
         raise ValueError(f"{where}: base must be a config file path or a mapping, got {base!r}")
     try:
-        config = yaml_load_typed(
-            schema=SimulationConfig,
-            data=yaml.safe_dump(dict(base)),
+        config = yaml_io.load_typed(
+            SimulationConfig,
+            text=yaml.safe_dump(dict(base)),
+            source=f"{where}: base",
             defaults=SimulationConfig(),
         )
-        validate(config)
-        active_effects(config)
+    except yaml_io.YamlError:
+        raise
     except (RuntimeError, ValueError, TypeError, AssertionError) as err:
+        raise ValueError(f"{where}: invalid base config: {err}") from None
+    check_config(config, f"{where}: base")
+    try:
+        active_effects(config)
+    except ValueError as err:
         raise ValueError(f"{where}: invalid base config: {err}") from None
     return config
 
@@ -235,8 +241,10 @@ def _parse_values(entry: Mapping, label: str) -> tuple[float, ...]:
             raise ValueError(f"{label}: linspace must be [start, stop, count], got {raw!r}")
         start, stop = (_number(f"{label} linspace", v) for v in raw[:2])
         count = raw[2]
-        if isinstance(count, bool) or not isinstance(count, int) or count < 1:
-            raise ValueError(f"{label}: linspace count must be an integer >= 1, got {count!r}")
+        if isinstance(count, bool) or not isinstance(count, int) or not 1 <= count <= MAX_RUNS:
+            raise ValueError(
+                f"{label}: linspace count must be an integer in [1, {MAX_RUNS}], got {count!r}"
+            )
         # 12 significant digits: 0.6, not linspace's 0.6000000000000001
         values = tuple(float(f"{v:.12g}") for v in np.linspace(start, stop, count))
     if len(set(values)) != len(values):
@@ -302,6 +310,8 @@ def _parse_parameter(entry: Any, number: int, design: str, where: str) -> SweepP
     else:
         _check_random_parameter(values, distribution, fields, label)
     unit = entry.get("unit", "")
+    if not isinstance(unit, str) or not isinstance(path, str) or not isinstance(distribution, str):
+        raise ValueError(f"{label}: path, unit and distribution are strings")
     return SweepParameter(
         name=name,
         path=str(path),
@@ -322,6 +332,10 @@ def _parse_parameters(raw: Any, design: str, where: str) -> tuple[SweepParameter
         duplicates = sorted({s for s in seen if seen.count(s) > 1})
         if duplicates:
             raise ValueError(f"{where}: parameter {attr}(s) {duplicates} appear twice")
+    if design == "grid":
+        runs = math.prod(len(p.values) for p in parameters)
+        if runs > MAX_RUNS:
+            raise ValueError(f"{where}: the grid has {runs} runs: at most {MAX_RUNS} (split it)")
     paths = {p.path for p in parameters}
     if "brake_split" in paths and paths & {
         "powertrain.front_brake_torque_Nm",
@@ -350,16 +364,15 @@ def _read_spec(source: str | Path | Mapping) -> tuple[dict, Path, str]:
         path = Path(source)
         if not path.is_file():
             raise FileNotFoundError(f"sweep spec {str(path)!r} not found")
-        try:
-            data = yaml.safe_load(path.read_text())
-        except yaml.YAMLError as err:
-            raise ValueError(f"{path}: not valid YAML: {err}") from None
+        data = yaml_io.load(path)  # YamlError (a ValueError) names the line and column
         folder, where = path.resolve().parent, str(path)
     if not isinstance(data, Mapping):
         raise ValueError(f"{where}: a sweep spec is a mapping (base, design, parameters, ...)")
     unknown = sorted(set(data) - _SPEC_KEYS)
     if unknown:
         raise ValueError(f"{where}: unknown key(s) {unknown}; known: {sorted(_SPEC_KEYS)}")
+    if not isinstance(data.get("name", ""), str):
+        raise ValueError(f"{where}: name = {data['name']!r}: expected a string")
     return data, folder, where
 
 
@@ -372,6 +385,8 @@ def _parse_design(data: Mapping, where: str) -> tuple[str, int, int]:
     if design == "random":
         if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
             raise ValueError(f"{where}: samples = {samples!r}: a random design needs samples >= 1")
+        if samples > MAX_RUNS:
+            raise ValueError(f"{where}: samples = {samples}: at most {MAX_RUNS} runs (split it)")
         if isinstance(seed, bool) or not isinstance(seed, int):
             raise ValueError(f"{where}: seed = {seed!r}: expected an integer")
     elif "samples" in data or "seed" in data:

@@ -40,6 +40,7 @@ __all__ = [
     "EvaluationRecord",
     "CheckpointedObjective",
     "BatchEvaluator",
+    "claim_log",
     "x_key",
 ]
 
@@ -148,7 +149,11 @@ class EvaluationLog:
                 f.truncate(good_end)
                 f.flush()
                 os.fsync(f.fileno())
-        for number, raw in enumerate(data[:good_end].decode("utf-8").splitlines(), start=1):
+        try:
+            text = data[:good_end].decode("utf-8")
+        except UnicodeDecodeError as err:
+            raise ValueError(f"{self.path}: not UTF-8 text (byte {err.start}): not a log") from None
+        for number, raw in enumerate(text.splitlines(), start=1):
             if not raw.strip():
                 continue
             try:
@@ -263,6 +268,32 @@ class CheckpointedObjective:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def claim_log(path: str | Path, fingerprint: str) -> Path:
+    """Tie the evaluation log ``path`` to one problem: its ``fingerprint`` is kept beside it in
+    ``<path stem>.problem``. A log written for another problem raises ``ValueError`` (its costs
+    would be wrong here); a log without a fingerprint file (an older run) is claimed as is.
+    Returns the fingerprint file."""
+    from scooter_drake.io import atomic_write
+
+    path = Path(path)
+    if path.exists():
+        EvaluationLog(path).close()  # a malformed log fails here, before any simulation
+    marker = path.with_suffix(".problem")
+    if marker.is_file():
+        found = marker.read_text(encoding="utf-8", errors="replace").strip()
+        if found != fingerprint and path.exists() and path.stat().st_size > 0:
+            raise ValueError(
+                f"{path} holds the evaluations of another tuning problem (fingerprint {found}, "
+                f"this one {fingerprint}: other data, model, parameters or signals); delete it "
+                "or choose another --out"
+            )
+        if found == fingerprint:
+            return marker
+    with atomic_write(marker) as handle:
+        handle.write(fingerprint + "\n")
+    return marker
 
 
 @dataclass

@@ -1,0 +1,283 @@
+"""A candidate model: the (tuned) model with one or more effects of the library, simulated at
+given effect parameter values on the measured runs, and the sensor noise it is judged against.
+
+Two ways to simulate a candidate, by where its effect acts:
+
+* **window** (effects that act only after the braking onset: brake actuation, friction, sensors,
+  tyre relaxation, ...; and the base model itself): each evaluation restarts from the model's
+  cruise state just before the residual window ``[t_b - pre_s, t_b + post_s]``; before the
+  onset such a candidate is the base model, so the window holds all its evidence.
+* **record** (effects that act before the onset too: drag, rolling resistance, grade, ...): each
+  evaluation simulates every fitting run's record up to its braking onset, standstill,
+  acceleration and cruise, on the run's own onset time
+  (:func:`~scooter_drake.diagnosis.verdict.simulate_records`), and is scored on all of it. A
+  grade shows at standstill and in the cruise, drag and rolling resistance in the
+  acceleration. There no brake, tyre-saturation or lock effect acts: the phases before the
+  onset are the residuals insensitive to them (Gertler's structured residuals), so such an
+  effect is sized where nothing else the model gets wrong in the braking can bias it. (Fitted
+  on the braking window, another tyre law than the model's biased a drag area by +20 %, and
+  the whole record including the braking by +21 %; the record before the onset, see
+  docs/results/diagnosis-proofs.md.) The braking then tests it: the whole-record evidence
+  (:mod:`~scooter_drake.diagnosis.evidence`) refutes an effect that makes any phase worse.
+
+The likelihood (:mod:`~scooter_drake.diagnosis.likelihood`) is the same in both; its cells are
+the base model's phases of the window or of the record.
+"""
+
+import copy
+import dataclasses
+import math
+
+import numpy as np
+
+from scooter_drake.config import SimulationConfig
+from scooter_drake.diagnosis.likelihood import (
+    ResidualScore,
+    cell_labels,
+    score,
+)
+from scooter_drake.effects import registry
+from scooter_drake.evaluation.evaluator import Case, ModelEvaluator
+from scooter_drake.parameters import ParameterSet
+
+DEFAULT_SIGNALS = (
+    "ax_deck_mps2",
+    "omega_front_radps",
+    "omega_rear_radps",
+    "gyro_trunk_y_radps",
+    "gyro_thigh_z_radps",
+    "gyro_shank_z_radps",
+)
+
+
+@dataclasses.dataclass(frozen=True)
+class NoiseFloor:
+    """Sensor noise standard deviation per run and signal, estimated from the run itself.
+
+    Estimator: the standard deviation of the sample-to-sample differences over the record before
+    braking, divided by sqrt(2), with the 1 % largest differences left out. For white noise of sd
+    s on a signal that changes little between two 5 ms samples (true here before the onset), the
+    differences have sd s * sqrt(2); trimming ignores the few samples where the signal moves.
+    (A median-based estimate fails on quantised channels, whose differences are mostly 0.)
+    """
+
+    sd: dict  # (run_id, signal) -> sd
+
+    @classmethod
+    def from_runs(cls, runs, signals, floor: float = 1e-5) -> "NoiseFloor":
+        sd = {}
+        for run in runs:
+            data = run.data
+            before = data[data.time_s < run.t_brake_s - 0.5]
+            for signal in signals:
+                if signal not in before or len(before) < 20:
+                    continue
+                d = np.diff(before[signal].to_numpy())
+                d = d[np.abs(d) <= np.quantile(np.abs(d), 0.99)]
+                sd[(run.run_id, signal)] = max(float(np.std(d)) / math.sqrt(2.0), floor)
+        return cls(sd)
+
+
+@dataclasses.dataclass
+class FitScore:
+    """The fit objective of :class:`EffectModel`: J / N on ``runs`` (0 when every cell's
+    residual is its sensor noise, :mod:`~scooter_drake.diagnosis.likelihood`); a diverged
+    model scores 1e6."""
+
+    model: "EffectModel"
+    runs: tuple
+    diverged: float = 1e6
+
+    def __call__(self, frames: dict) -> float:
+        return self.model.score_frames(frames, self.runs).objective
+
+
+@dataclasses.dataclass
+class EffectModel:
+    """Simulates the (tuned) model with one or more effects at given parameter values."""
+
+    base: SimulationConfig
+    effect_names: tuple  # effects switched on (their parameters are ``parameters``)
+    parameters: ParameterSet | None  # paths effects.<name>.<param>; None: the base model
+    runs: tuple  # PreparedRun
+    noise: NoiseFloor
+    signals: tuple = DEFAULT_SIGNALS
+    pre_s: float = 0.5
+    post_s: float = 2.0
+    settle_s: float = 3.0
+    record: bool | None = None  # whole-record fit; None: when an effect acts before the onset
+
+    def __post_init__(self):
+        self.speed_factor: dict = {}  # run_id -> measured / model cruise wheel speed (match_speeds)
+        self.cells: dict = {}  # run_id -> likelihood.cell_labels of the base model (no effects)
+        if self.record is None:
+            self.record = bool(self.effect_names) and not self.after_onset
+        # after-onset effects restart just before the residual window (the restarted run's
+        # first logged sample is not a settled measurement, and the window must be simulated);
+        # the others from the base cruise settle_s before the onset, to re-settle with the effect
+        lead = self.pre_s + 0.05 if self.after_onset else max(self.settle_s, self.pre_s + 0.05)
+        self.evaluator = ModelEvaluator(
+            self._effect_base(),
+            self.parameters,
+            cases=(),
+            window_s=self.post_s + 0.05,
+            lead_s=lead,
+            cruise_from_base=True,
+            cruise_base=self.base,
+        )
+
+    @property
+    def after_onset(self) -> bool:
+        known = registry()  # effects declare it (Effect.acts_before_onset)
+        return all(not known[name].acts_before_onset for name in self.effect_names)
+
+    def _effect_base(self) -> SimulationConfig:
+        config = copy.deepcopy(self.base)
+        # Residuals are taken on the measured time base: log at every plant step so the
+        # interpolation of the sharp onset transient adds no error.
+        config.numerics.log_period_s = config.numerics.time_step_s
+        known = registry()
+        for name in self.effect_names:
+            config.effects.setdefault(name, known[name].defaults())
+        return config
+
+    def config_at(self, x) -> SimulationConfig:
+        return self.evaluator.config_at(x)
+
+    def cases(self, runs) -> tuple:
+        """One case per run: its level and the cut-off factor that matches its cruise speed.
+
+        The runs' cruise speeds differ (about +/-1 km/h) and the model's is set by the cut-off
+        (the motor fades to zero torque at it); matching it per run keeps a speed difference,
+        which is not a missing effect, out of the residual.
+        """
+        return tuple(
+            Case(run.run_id, run.braking_level, self.speed_factor.get(run.run_id, 1.0))
+            for run in runs
+        )
+
+    def match_speeds(self, runs) -> None:
+        """Measure each run's cruise wheel speed and set the model's cut-off to match it."""
+        from scooter_drake.diagnosis.verdict import speed_wheel
+        from scooter_drake.simulate import cruise_state, simulate_from
+
+        base = cruise_state(self.base, lead_s=1.0)
+        frame = simulate_from(
+            self.base, base, end_time_s=self.base.maneuver.t_brake_s, strict=False
+        )
+        for run in runs:
+            wheel = speed_wheel(run.data)  # the free-rolling rear wheel (see speed_wheel)
+            if wheel is None or wheel not in frame:
+                continue
+            model_speed = frame[wheel].iloc[-100:].mean()
+            before = run.data[run.data.time_s < run.t_brake_s - 0.05]
+            measured = before[wheel].iloc[-100:].mean()
+            self.speed_factor[run.run_id] = float(measured / model_speed)
+
+    def share_cruise_states(self, other: "EffectModel") -> "EffectModel":
+        """Use ``other``'s cruise states (they depend on the run's cruise and the lead only)."""
+        self.evaluator.cruise_states = other.evaluator.cruise_states
+        return self
+
+    def prepare(self, runs) -> "EffectModel":
+        """Compute the cruise states of ``runs`` here (they travel pickled to the workers; a
+        whole-record model needs none)."""
+        if not self.record:
+            self.evaluator.prepare(self.cases(runs))
+        return self
+
+    def plain_as(self, record: bool) -> "EffectModel":
+        """The model this one stands on (``base``, no candidate), fitted the ``record`` way."""
+        out = EffectModel(self.base, (), None, self.runs, self.noise, self.signals,
+                          self.pre_s, self.post_s, self.settle_s, record)  # fmt: skip
+        out.speed_factor = dict(self.speed_factor)
+        return out
+
+    def simulate(self, x, runs=None) -> dict:
+        """Simulated frames by run id (of ``runs``, default the fitting runs) at ``x``.
+
+        With matched cruise speeds (:meth:`match_speeds`) and an effect that changes the cruise
+        (drag, rolling resistance, grade), the cut-off matched on the base model no longer
+        gives the run's speed: each run is simulated again with its cut-off rescaled by the
+        measured over the simulated speed before the onset, so the cruise speed stays a
+        per-run nuisance and the effect is judged by what it does to the braking.
+        """
+        runs = self.runs if runs is None else runs
+        if self.record:
+            return self._simulate_records(x, runs)
+        frames = self.evaluator.simulate(x, self.cases(runs))
+        if self.speed_factor and not self.after_onset:
+            frames = self.evaluator.simulate(x, self._rematched(frames, runs))
+        return frames
+
+    def _simulate_records(self, x, runs) -> dict:
+        """Whole-record frames (cruise speeds rematched with the effect on, as above)."""
+        from scooter_drake.diagnosis.verdict import simulate_records
+        from scooter_drake.simulate import SimulationDivergedError
+
+        config = self.config_at(x) if self.parameters is not None else self._effect_base()
+        frames = simulate_records(config, runs, self.speed_factor or None, until_onset=True)
+        diverged = [run_id for run_id, frame in frames.items() if frame is None]
+        if diverged:
+            raise SimulationDivergedError(f"whole-record simulation of {diverged} diverged")
+        return frames
+
+    def _rematched(self, frames: dict, runs) -> tuple:
+        """Cases whose cut-off brings each run's simulated cruise speed to the measured one."""
+        from scooter_drake.diagnosis.verdict import speed_ratio
+
+        t_b_sim = self.base.maneuver.t_brake_s
+        cases = []
+        for case, run in zip(self.cases(runs), runs, strict=True):
+            ratio = speed_ratio(frames[run.run_id], t_b_sim, run)
+            cases.append(
+                dataclasses.replace(
+                    case, speed_factor=case.speed_factor * ratio, cruise_factor=case.speed_factor
+                )
+            )
+        return tuple(cases)
+
+    def label_cells(self, runs, frames: dict | None = None) -> "EffectModel":
+        """The likelihood's cells of ``runs`` from the base model (``self.base``, no candidate
+        on): from ``frames`` when this model has no effects, else simulated once."""
+        runs = [r for r in runs if r.run_id not in self.cells]
+        if not runs:
+            return self
+        if frames is None or self.effect_names:
+            plain = EffectModel(self.base, (), None, tuple(runs), self.noise, self.signals,
+                                self.pre_s, self.post_s, self.settle_s, self.record)  # fmt: skip
+            plain.speed_factor = dict(self.speed_factor)
+            frames = plain.simulate(np.zeros(0), runs)
+        for r in runs:
+            t_b = float(r.t_brake_s) if self.record else self.base.maneuver.t_brake_s
+            self.cells[r.run_id] = cell_labels(frames[r.run_id], t_b, record=self.record)
+        return self
+
+    def share_cells(self, other: "EffectModel") -> "EffectModel":
+        self.cells = other.cells
+        return self
+
+    def score_frames(self, frames: dict, runs) -> ResidualScore:
+        self.label_cells(runs, frames)
+        if self.record:  # each run's record before its own onset
+            return score(frames, runs, self.noise, None, self.signals, math.inf, 0.0,
+                         self.cells)  # fmt: skip
+        return score(
+            frames, runs, self.noise, self.base.maneuver.t_brake_s, self.signals,
+            self.pre_s, self.post_s, self.cells,
+        )  # fmt: skip
+
+    def score_at(self, x, runs=None) -> ResidualScore:
+        runs = self.runs if runs is None else runs
+        return self.score_frames(self.simulate(x, runs), runs)
+
+    def __call__(self, x) -> float:
+        """The fit objective :attr:`ResidualScore.objective` (0: every cell at the noise)."""
+        from scooter_drake.simulate import SimulationDivergedError
+
+        score = FitScore(self, self.runs)
+        try:
+            frames = self.simulate(np.asarray(x, dtype=float))
+        except SimulationDivergedError:
+            return score.diverged
+        return score(frames)
