@@ -194,19 +194,18 @@ def test_more_truth_only_effects(tmp_path_factory, hook, terms, coefficient):
 
 
 def test_truth_only_effect_is_not_explained_by_a_library_effect(tmp_path_factory):
-    """An effect no library file describes, acting only while the lever is pulled: a road
-    grade, drag or rolling resistance fitted on the braking window is refuted by the phases
-    before it (standstill, acceleration, cruise), and the verdict says a residual remains."""
+    """An effect no library file describes, acting only while the lever is pulled: grade, drag
+    and rolling resistance are sized on the record before the onset, where it does not act, so
+    none of them can take it for itself (fitted on the braking window, a road grade did, and
+    only the phases before refuted it); the verdict says a residual remains."""
     diagnosis, verdict = truth_only_case(tmp_path_factory, lever_drag)
     assert diagnosis.verdict != "explained" and not diagnosis.adequate
     assert diagnosis.remaining_over_floor > 2.0
-    assert "road_grade" not in diagnosis.chosen
-    refuted = {r["effect"]: r for r in diagnosis.rejected if r["reason"] == "refuted"}
-    assert "road_grade" in refuted, diagnosis.rejected
-    assert (
-        "standstill" in refuted["road_grade"]["detail"]
-        or "cruise" in (refuted["road_grade"]["detail"])
-    )
+    assert diagnosis.chosen == ()
+    before_onset = diagnosis.table.set_index("effect").loc[
+        ["road_grade", "aero_drag", "rolling_resistance"]
+    ]
+    assert not before_onset.significant.any(), before_onset
     assert verdict["verdict"] == diagnosis.verdict and verdict["adequate"] is False
     assert verdict["worst_phase"] == "braking"  # where the lever-gated force acts
     # what the library lacks, as a law of the right form and size, closed in the simulator
