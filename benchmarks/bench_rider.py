@@ -8,7 +8,10 @@ Prints, at the given time step:
   * where a plant step's time goes: the Python callbacks (tyre system, rider joint controller),
     timed inside the run, and the rest (Drake's C++: SAP contact solve, multibody, sensors).
 
-    python benchmarks/bench_rider.py [--time-step 0.005]
+    python benchmarks/bench_rider.py [--time-step 0.005] [--static-term-period 0.1]
+
+(``--static-term-period``: numerics.static_term_period_s, S held between samples; 0, the
+default, computes S at every step. benchmarks/bench_anatomical_paths.py compares the two.)
 """
 
 import argparse
@@ -49,11 +52,13 @@ def instrument(totals: collections.Counter, counts: collections.Counter) -> None
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--time-step", type=float, default=None)
+    parser.add_argument("--static-term-period", type=float, default=0.0)
     args = parser.parse_args()
     config = SimulationConfig()
     config.model.rider = "anatomical"
     if args.time_step:
         config.numerics.time_step_s = args.time_step
+    config.numerics.static_term_period_s = args.static_term_period
     step = config.numerics.time_step_s
     duration = config.maneuver.duration_s
 

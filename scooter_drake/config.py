@@ -200,6 +200,7 @@ NUMERICS_RANGES = {
     "divergence_check_s": (1e-3, 100.0),
 }
 MAX_MANEUVER_S = 3600.0  # standstill + acceleration + braking
+MAX_STATIC_TERM_PERIOD_S = 0.1  # longest hold of the rider's static term S [s]
 
 
 @dataclasses.dataclass
@@ -212,6 +213,15 @@ class NumericsConfig:
     # Drake's discrete contact solver with the anatomical rider (hand loops need one of these):
     # "sap", "similar" or "lagged" (DiscreteContactApproximation).
     contact_approximation: str = "sap"
+    # The tyre system: "python" (systems/tyre.py, a Python LeafSystem) or "symbolic"
+    # (systems/tyre_symbolic.py, the same model as Drake C++ systems, no Python per step).
+    tyre_implementation: str = "python"
+    # Anatomical rider's static term S (scooter_drake/systems/joint_control.py): 0 = computed at
+    # every plant step (Python, direct feed-through); > 0 = computed every this many seconds
+    # (rounded to whole plant steps, at most MAX_STATIC_TERM_PERIOD_S), held by a Drake
+    # ZeroOrderHold with its posture slope in between. 0.1 s moves the paper's peaks by at most
+    # 0.03 % and no Eq. 4-9 total (experiments/static_term_rate.py, docs/results/benchmarks.md).
+    static_term_period_s: float = 0.1
 
     def __post_init__(self):
         for name in ("time_step_s", "log_period_s", "divergence_check_s"):
@@ -227,6 +237,32 @@ class NumericsConfig:
                 f"numerics contact_approximation = {self.contact_approximation!r}: expected "
                 "sap, similar or lagged"
             )
+        if self.tyre_implementation not in ("python", "symbolic"):
+            raise ValueError(
+                f"numerics tyre_implementation = {self.tyre_implementation!r}: expected python "
+                "or symbolic"
+            )
+        self._check_static_term_period()
+
+    def _check_static_term_period(self) -> None:
+        period, step = self.static_term_period_s, self.time_step_s
+        if not (_is_number(period) and 0.0 <= period <= MAX_STATIC_TERM_PERIOD_S):
+            raise ValueError(
+                f"numerics static_term_period_s = {period!r} s: must be in "
+                f"[0, {MAX_STATIC_TERM_PERIOD_S}] s (0 = every step)"
+            )
+        if 0.0 < period < step:
+            raise ValueError(
+                f"numerics static_term_period_s = {period!r} s: must be 0 or at least "
+                f"time_step_s = {step!r} s"
+            )
+
+    def static_term_hold_s(self) -> float:
+        """The hold period of S actually used [s]: ``static_term_period_s`` rounded to a whole
+        number of plant steps (0: S at every step)."""
+        if self.static_term_period_s == 0.0:
+            return 0.0
+        return max(round(self.static_term_period_s / self.time_step_s), 1) * self.time_step_s
 
 
 def default_powertrain() -> PowertrainParams:

@@ -12,7 +12,11 @@ Diagram (data flows left to right; every box but the plant and sensors is a Leaf
     plant --body kinematics--> deck accelerometer (Drake Accelerometer, specific force)
     loggers: commands, plant state, tyre forces, accelerometer (at the sensor rate)
 
-Only the tyres run Python during a step; every other block is a Drake C++ system.
+Only the tyres run Python during a step; every other block is a Drake C++ system. With
+``numerics.tyre_implementation = "symbolic"`` the tyres are Drake C++ systems too
+(``systems/tyre_symbolic.py``): they act through the plant's applied generalized force input
+instead of the spatial forces. Everything that adds generalized forces appends its output port
+to ``systems["generalized_forces"]`` (hooks too); the builder sums them into that input.
 
 Extra components (the diagnosis' candidate effects, the test rig's truth effects) are added
 through ``extra_systems`` hooks, without editing this file.
@@ -33,7 +37,7 @@ from pydrake.multibody.plant import (
     MultibodyPlant,
 )
 from pydrake.systems.framework import Diagram, DiagramBuilder
-from pydrake.systems.primitives import LogVectorOutput, MatrixGain, Multiplexer
+from pydrake.systems.primitives import Adder, LogVectorOutput, MatrixGain, Multiplexer
 from pydrake.systems.sensors import Accelerometer
 
 from scooter_drake.config import (
@@ -50,6 +54,7 @@ from scooter_drake.systems.driver import MakeDriverProfile
 from scooter_drake.systems.magic_formula import MagicFormulaLongitudinal
 from scooter_drake.systems.powertrain import MakePowertrain
 from scooter_drake.systems.tyre import TyreSystem
+from scooter_drake.systems.tyre_symbolic import SymbolicTyres
 
 __all__ = ["WHEELS", "MakeScooterDiagram", "ScooterDiagram", "StateIndices"]
 _APPROXIMATIONS = {"sap": "kSap", "similar": "kSimilar", "lagged": "kLagged"}
@@ -109,7 +114,9 @@ def MakeScooterDiagram(
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=config.numerics.time_step_s)
     plant.set_name("plant")
     plant.mutable_gravity_field().set_gravity_vector([0.0, 0.0, -config.gravity_mps2])
-    systems: dict = {"effects": effects}
+    # generalized_forces: output ports (size nv) summed into the plant's applied generalized
+    # force input after every hook ran (see _connect_generalized_forces).
+    systems: dict = {"effects": effects, "generalized_forces": []}
     _add_models(plant, config, systems)
     plant.Finalize()
     indices = _state_indices(plant)
@@ -121,6 +128,7 @@ def MakeScooterDiagram(
     _add_sensors(builder, plant, systems)
     for hook in extra_systems:
         hook(builder, plant, systems)
+    _connect_generalized_forces(builder, plant, systems)
     loggers = _add_loggers(builder, plant, config, systems)
     if config.model.rider == "anatomical":
         loggers.update(add_rider_systems(build))
@@ -209,17 +217,22 @@ def _add_commands_and_powertrain(build: BuildContext, indices: StateIndices) -> 
     systems.update(driver=driver, powertrain=powertrain)
 
 
-def _add_tyres(build: BuildContext) -> None:
-    builder, plant, layout, systems = build.builder, build.plant, build.layout, build.systems
-    tyres = builder.AddSystem(
-        TyreSystem(
-            tyre=layout.tyre,
-            wheels=layout.wheels,
-            deck=layout.deck,
-            time_step=build.config.numerics.time_step_s,
-            low_speed_mps=layout.low_speed_mps,
-        )
+def _make_tyres(build: BuildContext):
+    """The tyre system the config names (numerics.tyre_implementation)."""
+    layout = build.layout
+    kind = SymbolicTyres if build.config.numerics.tyre_implementation == "symbolic" else TyreSystem
+    return kind(
+        tyre=layout.tyre,
+        wheels=layout.wheels,
+        deck=layout.deck,
+        time_step=build.config.numerics.time_step_s,
+        low_speed_mps=layout.low_speed_mps,
     )
+
+
+def _add_tyres(build: BuildContext) -> None:
+    builder, plant, systems = build.builder, build.plant, build.systems
+    tyres = builder.AddSystem(_make_tyres(build))
     builder.Connect(plant.get_state_output_port(), tyres.get_plant_state_input_port())
     builder.Connect(
         systems["powertrain"].get_output_port(), tyres.get_wheel_torque_commands_input_port()
@@ -233,18 +246,36 @@ def _add_tyres(build: BuildContext) -> None:
     if actuator_joints != [f"{wheel}_wheel_spin" for wheel in WHEELS]:
         raise RuntimeError(f"unexpected scooter actuators {actuator_joints}")
     systems["tyres"] = tyres  # effects' spatial-force hooks may read the tyre forces
-    forces = [tyres.get_spatial_forces_output_port()]
+    if isinstance(tyres, SymbolicTyres):
+        forces = []
+        systems["generalized_forces"].append(tyres.get_generalized_forces_output_port())
+    else:
+        forces = [tyres.get_spatial_forces_output_port()]
     for effect, values in systems["effects"]:
         forces += effect.spatial_forces(build, values)
     if len(forces) == 1:
         builder.Connect(forces[0], plant.get_applied_spatial_force_input_port())
-    else:
+    elif forces:
         mux = builder.AddSystem(ExternallyAppliedSpatialForceMultiplexer(len(forces)))
         mux.set_name("spatial_force_mux")
         for number, port in enumerate(forces):
             builder.Connect(port, mux.get_input_port(number))
         builder.Connect(mux.get_output_port(), plant.get_applied_spatial_force_input_port())
     builder.Connect(tyres.get_axle_torques_output_port(), plant.get_actuation_input_port(scooter))
+
+
+def _connect_generalized_forces(builder, plant, systems) -> None:
+    """Sum the ports in ``systems["generalized_forces"]`` into the plant's applied generalized
+    force input (one port: connected directly; none: the input stays unconnected)."""
+    ports = systems["generalized_forces"]
+    if len(ports) == 1:
+        builder.Connect(ports[0], plant.get_applied_generalized_force_input_port())
+    elif ports:
+        adder = builder.AddSystem(Adder(len(ports), plant.num_velocities()))
+        adder.set_name("generalized_force_adder")
+        for number, port in enumerate(ports):
+            builder.Connect(port, adder.get_input_port(number))
+        builder.Connect(adder.get_output_port(), plant.get_applied_generalized_force_input_port())
 
 
 def _add_sensors(builder, plant, systems) -> None:

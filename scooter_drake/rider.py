@@ -8,7 +8,9 @@ Used by :mod:`scooter_drake.diagram` when ``config.model.rider == "anatomical"``
   with a revolute pair (two ball constraints on the bar axis, 2 x ``HAND_POINT_HALF_SPACING_M``
   apart), and gives every rider actuator its PD gains when SAP applies the PD implicitly.
 * :func:`add_rider_systems` (after ``Finalize``): the joint controller T = S + D
-  (:mod:`scooter_drake.systems.joint_control`), the desired state of the implicit PD, the virtual
+  (:mod:`scooter_drake.systems.joint_control`; with ``numerics.static_term_period_s`` > 0, S
+  sampled into a ZeroOrderHold with its first-order change in between, see
+  :func:`_controller_torques`), the desired state of the implicit PD, the virtual
   gyroscopes (:mod:`scooter_drake.systems.imu`) and their loggers.
 * :func:`set_rider_initial_state`: rider in the Table 5 posture, soles on the deck top (sunk by
   the static contact deflection), the hands on the grips, at rest.
@@ -363,26 +365,31 @@ def add_rider_systems(build) -> dict:
     from scooter_drake.systems.joint_control import RiderJointController
 
     info: RiderInfo = systems["rider"]
+    period = config.numerics.static_term_hold_s()
     controller = builder.AddSystem(
         RiderJointController(
             plant,
             info.instance,
             info.q0,
             info.gains,
-            include_pd=info.pd_mode == "explicit",
+            include_pd=info.pd_mode == "explicit" and period == 0.0,
             gravity_mps2=config.gravity_mps2,
         )
     )
     controller.set_name("rider_joint_control")
     builder.Connect(plant.get_state_output_port(), controller.get_input_port())
-    extra_torques = []
+    torques = _controller_torques(builder, plant, controller, info, period)
+    if period > 0.0:
+        systems["rider_static_term_hold"] = torques[0].get_system()
+        if STATIC_TERM_CORRECTION:
+            systems["rider_static_term_slope"] = torques[1].get_system()
     for effect, values in systems.get("effects", ()):
-        extra_torques += effect.rider_torques(build, values)
-    torque = controller.get_output_port()
-    if extra_torques:  # effects' torques (e.g. a reflex delay) add to the controller's
-        adder = builder.AddSystem(Adder(1 + len(extra_torques), torque.size()))
+        torques += effect.rider_torques(build, values)
+    torque = torques[0]
+    if len(torques) > 1:  # effects' torques (e.g. a reflex delay) add to the controller's
+        adder = builder.AddSystem(Adder(len(torques), torque.size()))
         adder.set_name("rider_torque_sum")
-        for number, port in enumerate([torque, *extra_torques]):
+        for number, port in enumerate(torques):
             builder.Connect(port, adder.get_input_port(number))
         torque = adder.get_output_port()
     builder.Connect(torque, plant.get_actuation_input_port(info.instance))
@@ -402,14 +409,87 @@ def add_rider_systems(build) -> dict:
     return loggers
 
 
+# Between the samples of a held S, add the first-order change dS/dq (q - q_s), dS/dq taken once
+# at the reference posture (a C++ MatrixGain): a plain hold (False) moves the peaks by more than
+# 1 % already at 4 ms (experiments/static_term_rate.py).
+STATIC_TERM_CORRECTION = True
+
+
+def _controller_torques(builder, plant, controller, info, period: float) -> list:
+    """Output ports whose sum is the controller's T.
+
+    Period 0: the controller itself (S, and D when explicit, every step). Period P > 0: S
+    through a ``ZeroOrderHold`` sampled every P (Python runs only at the samples), as
+    S(q_s) - K q_s held plus K q live (K = dS/dq at the reference posture, C++ ``MatrixGain``s),
+    so that T = S(q_s) + K (q - q_s); with the explicit PD, D as a ``MatrixGain`` of the plant
+    state plus a constant."""
+    from pydrake.systems.primitives import Adder, ConstantVectorSource, MatrixGain, ZeroOrderHold
+
+    if period == 0.0:
+        return [controller.get_output_port()]
+    state = plant.get_state_output_port()
+    size = controller.get_output_port().size()
+    hold = builder.AddSystem(ZeroOrderHold(period, size))
+    hold.set_name("rider_static_term_hold")
+    ports = [hold.get_output_port()]
+    if STATIC_TERM_CORRECTION:
+        context = plant.CreateDefaultContext()
+        _place_rider(plant, context, info)
+        jacobian = controller.static_jacobian(context)
+        gain = np.hstack([jacobian, np.zeros((size, plant.num_velocities()))])
+        live, minus = (builder.AddSystem(MatrixGain(sign * gain)) for sign in (1.0, -1.0))
+        live.set_name("rider_static_term_slope")
+        minus.set_name("rider_static_term_slope_at_sample")
+        sampled = builder.AddSystem(Adder(2, size))
+        sampled.set_name("rider_static_term_sampled")
+        for number, system in enumerate((controller, minus)):
+            builder.Connect(system.get_output_port(), sampled.get_input_port(number))
+        for system in (live, minus):
+            builder.Connect(state, system.get_input_port())
+        builder.Connect(sampled.get_output_port(), hold.get_input_port())
+        ports.append(live.get_output_port())
+    else:
+        builder.Connect(controller.get_output_port(), hold.get_input_port())
+    if info.pd_mode == "explicit":
+        gain, offset = controller.pd_affine()
+        pd = builder.AddSystem(MatrixGain(gain))
+        pd.set_name("rider_pd")
+        builder.Connect(state, pd.get_input_port())
+        constant = builder.AddSystem(ConstantVectorSource(offset))
+        constant.set_name("rider_pd_reference")
+        ports += [pd.get_output_port(), constant.get_output_port()]
+    return ports
+
+
+def set_static_term_hold(built, context) -> None:
+    """Latch the held S (if any) at the plant state of ``context``: the hold's first sample is
+    taken at the first step, after the plant's first step has read the hold (Drake updates the
+    two at the same instant), so the hold starts from this value rather than from zero."""
+    hold = built.systems.get("rider_static_term_hold")
+    if hold is None:
+        return
+    controller = built.systems["rider_joint_control"]
+    plant_context = built.plant.GetMyContextFromRoot(context)
+    value = controller.static_torques(plant_context)
+    slope = built.systems.get("rider_static_term_slope")
+    if slope is not None:  # the hold holds S(q) - K q
+        value = value - slope.D() @ built.plant.get_state_output_port().Eval(plant_context)
+    hold.SetVectorState(hold.GetMyMutableContextFromRoot(context), value)
+
+
 def set_rider_initial_state(built, context) -> None:
     """Rider at rest in the Table 5 posture, soles on the deck top, hands on the grips.
 
     Call after the scooter's initial state is set (the deck pose is read from ``context``).
     """
-    info: RiderInfo = built.systems["rider"]
-    plant = built.plant
-    ctx = plant.GetMyMutableContextFromRoot(context)
+    _place_rider(
+        built.plant, built.plant.GetMyMutableContextFromRoot(context), built.systems["rider"]
+    )
+    set_static_term_hold(built, context)
+
+
+def _place_rider(plant, ctx, info: RiderInfo) -> None:
+    """Rider of ``info`` at rest in the Table 5 posture on the deck of the plant context."""
     X_WD = plant.GetBodyByName("deck").EvalPoseInWorld(ctx)
     X_DS = RigidTransform(info.X_DS.translation() - [0.0, 0.0, info.static_sink_m])
     X_WT = X_WD.multiply(X_DS).multiply(info.X_ST)

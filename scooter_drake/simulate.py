@@ -48,7 +48,25 @@ def set_initial_state(built: ScooterDiagram, context) -> None:
         set_rider_initial_state(built, context)
 
 
+def _check_tyres(built: ScooterDiagram, context) -> None:
+    """The C++ tyres' Newton monitor (systems/tyre_symbolic.py): a wheel step that did not meet
+    the Newton tolerance within the unrolled stages is wrong, so the run stops."""
+    newton_failures = getattr(built.systems.get("tyres"), "newton_failures", None)
+    failures = newton_failures(context) if newton_failures is not None else []
+    if failures:
+        wheel, steps, first = min(failures, key=lambda failure: failure[2])
+        raise SimulationDivergedError(
+            f"simulation stopped near t = {context.get_time():.3f} s: the {wheel} wheel's "
+            f"spin step did not converge within the C++ tyres' "
+            f"{built.systems['tyres'].newton_iterations} Newton stages at t = {first:.4f} s "
+            f"({steps} such plant steps since the last check; wheels affected: "
+            f"{', '.join(f[0] for f in failures)}): its result would be wrong; use "
+            "numerics.tyre_implementation = 'python' for this run"
+        )
+
+
 def _check_state(built: ScooterDiagram, context) -> None:
+    _check_tyres(built, context)
     plant = built.plant
     state = plant.GetMyContextFromRoot(context)
     x = plant.GetPositionsAndVelocities(state)

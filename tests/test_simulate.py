@@ -146,14 +146,15 @@ def _short_config(**numerics):
     return config
 
 
-def test_locked_wheel_does_not_chatter_at_plant_rate():
+@pytest.mark.parametrize("tyres", ["python", "symbolic"])
+def test_locked_wheel_does_not_chatter_at_plant_rate(tyres):
     """Log every plant step through a rear lock: no period-2 limit cycle, the scooter stops.
 
     Seen on a prototype of this model: an explicit tyre made the locked wheel flip between about
     -62 and -2 rad/s every step while the scooter kept rolling; a logger at 10 ms saw only one
     phase.
     """
-    config = _short_config(time_step_s=0.002, log_period_s=0.002)
+    config = _short_config(time_step_s=0.002, log_period_s=0.002, tyre_implementation=tyres)
     frame = simulate(config)
     t_b = config.maneuver.t_brake_s
     assert np.all(np.diff(frame.time_s.to_numpy())[1:] == pytest.approx(0.002))

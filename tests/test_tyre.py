@@ -34,6 +34,7 @@ from scooter_drake.systems.tyre import (
     WheelGeometry,
     solve_wheel_spin,
 )
+from scooter_drake.systems.tyre_symbolic import SymbolicTyres
 
 TIR = Path(__file__).resolve().parent.parent / "sdf" / "scooter_tyre.tir"
 
@@ -421,8 +422,8 @@ FRONT = WheelGeometry("front", 0.45, -0.05, 0.011, BodyIndex(3), 3)
 REAR = WheelGeometry("rear", -0.40, -0.052, 0.013, BodyIndex(4), 4)
 
 
-def make_system(tyre, time_step=0.002):
-    system = TyreSystem(tyre=tyre, wheels=(FRONT, REAR), deck=DECK, time_step=time_step)
+def make_system(tyre, time_step=0.002, implementation=TyreSystem):
+    system = implementation(tyre=tyre, wheels=(FRONT, REAR), deck=DECK, time_step=time_step)
     context = system.CreateDefaultContext()
     return system, context
 
@@ -496,15 +497,17 @@ def test_contact_point_is_below_the_hub_on_the_road(tyre):
         np.testing.assert_allclose((p_hub + p_W)[2], 0.0, atol=1e-12)
 
 
-def test_braking_gives_negative_fx_and_brake_holds_locked_wheels(tyre):
-    system, context = make_system(tyre)
+@pytest.mark.parametrize("implementation", [TyreSystem, SymbolicTyres])
+def test_braking_gives_negative_fx_and_brake_holds_locked_wheels(tyre, implementation):
+    system, context = make_system(tyre, implementation=implementation)
     speed = 5.0
     q = np.array([0.0, 0.155, 0.0, 0.0, 0.0])
     v = np.array([speed, 0.0, 0.0, 0.0, 0.0])  # both wheels locked, deck moving forward
     set_inputs(system, context, q, v, [0.0, 200.0, 0.0, 200.0])
     out = system.GetOutputPort("tyre_forces").Eval(context).reshape(2, 5)
     axle = system.GetOutputPort("axle_torques").Eval(context)
-    forces = system.GetOutputPort("spatial_forces").Eval(context)
+    python = implementation is TyreSystem  # the C++ path applies generalized forces instead
+    forces = system.GetOutputPort("spatial_forces").Eval(context) if python else None
     for i, wheel in enumerate((FRONT, REAR)):
         p, _ = hub_world(q, v, wheel)
         fz = 1.0e5 * (0.108 - p[2])
@@ -515,6 +518,8 @@ def test_braking_gives_negative_fx_and_brake_holds_locked_wheels(tyre):
         # Held wheel: axle (brake) torque balances the tyre torque about the hub, radius = hub z.
         assert axle[i] == pytest.approx(p[2] * out[i, 0], rel=1e-9)
         assert out[i, 4] == pytest.approx(axle[i])
+        if not python:
+            continue
         np.testing.assert_allclose(
             forces[i].F_Bq_W.translational(), [out[i, 0], 0.0, out[i, 1]], rtol=1e-12
         )
@@ -533,10 +538,11 @@ def test_drive_torque_gives_positive_fx(tyre):
     assert axle[0] == 15.0  # drive + zero brake
 
 
-def test_held_wheel_turns_with_the_deck(tyre):
+@pytest.mark.parametrize("implementation", [TyreSystem, SymbolicTyres])
+def test_held_wheel_turns_with_the_deck(tyre, implementation):
     # Relative spin held at 0 by the brake: absolute spin = pitch rate (injected), and the hub
     # speed includes the pitch rate's contribution w x r.
-    system, context = make_system(tyre)
+    system, context = make_system(tyre, implementation=implementation)
     q = np.array([0.0, 0.155, 0.0, 0.0, 0.0])
     v = np.array([4.0, 0.0, 0.3, 0.0, 0.0])
     set_inputs(system, context, q, v, [0.0, 500.0, 0.0, 500.0])

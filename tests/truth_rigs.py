@@ -66,7 +66,10 @@ def add_truth_force(builder, plant, systems, law):
     force = builder.AddSystem(TruthForce(plant, law))
     builder.Connect(plant.get_state_output_port(), force.get_input_port(0))
     builder.Connect(systems["driver"].get_output_port(), force.get_input_port(1))
-    builder.Connect(force.get_output_port(), plant.get_applied_generalized_force_input_port())
+    if "generalized_forces" in systems:  # the builder sums them (the symbolic tyres add one)
+        systems["generalized_forces"].append(force.get_output_port())
+    else:
+        builder.Connect(force.get_output_port(), plant.get_applied_generalized_force_input_port())
 
 
 def lever_drag_law(v, brake):

@@ -21,6 +21,12 @@
   on the gravity vector; it equals zero-velocity gravity compensation at any posture, so gravity
   neither restores nor destabilises the posture: D (and the hand loops) do.
 
+  With ``numerics.static_term_period_s`` = P > 0 the builder (scooter_drake/rider.py) samples
+  this system (``include_pd=False``) every P into a Drake ``ZeroOrderHold``, so that S runs in
+  Python only at the samples q_s; in between the rider gets S(q_s) + K (q - q_s), K = dS/dq at
+  the reference posture (``static_jacobian``, a C++ ``MatrixGain``), and an explicit D runs in
+  C++ too (``pd_affine``). experiments/static_term_rate.py measures what this changes.
+
   Sign check (tests/test_rider_joint_control.py): at the ankle the foot's moment balance about the
   joint gives S_ankle = -a . [(c - o) x F + (p_foot - o) x m_foot g], a the dorsiflexion axis; a
   CoM ahead of the ankle gives a negative (plantarflexing) S, the calf muscles' torque.
@@ -99,6 +105,36 @@ class RiderJointController(LeafSystem):
     def pd_torques(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """D with the restoring sign, -(kp (q - q0) + kd qdot), from full plant q and v."""
         return -(self.kp * (q[self._q_index] - self.q0_actuators) + self.kd * v[self._v_index])
+
+    def static_jacobian(self, plant_context, step: float = 1e-6) -> np.ndarray:
+        """dS/dq at the configuration of ``plant_context``: (actuators x plant positions), by
+        central differences over the rider's positions (S depends on no other coordinate: the
+        rider's tree floats, gravity is uniform). ``plant_context`` is not modified."""
+        plant = self._plant
+        context = plant.CreateDefaultContext()
+        q = plant.GetPositions(plant_context)
+        mark = np.zeros(self._nq)
+        plant.SetPositionsInArray(
+            self._instance, np.ones(plant.num_positions(self._instance)), mark
+        )
+        jacobian = np.zeros((len(self.joint_names), self._nq))
+        for column in np.flatnonzero(mark):
+            for sign in (1.0, -1.0):
+                shifted = q.copy()
+                shifted[column] += sign * step
+                plant.SetPositions(context, shifted)
+                jacobian[:, column] += sign * self.static_torques(context) / (2.0 * step)
+        return jacobian
+
+    def pd_affine(self) -> tuple[np.ndarray, np.ndarray]:
+        """D as an affine map of the full plant state x = [q; v]: D = K x + k0 (for a C++
+        ``MatrixGain`` when S is held and the PD is explicit)."""
+        n = len(self.joint_names)
+        gain = np.zeros((n, self.get_input_port().size()))
+        rows = np.arange(n)
+        gain[rows, self._q_index] = -self.kp
+        gain[rows, self._nq + self._v_index] = -self.kd
+        return gain, self.kp * self.q0_actuators
 
     def _calc(self, context, output: BasicVector) -> None:
         x = self.get_input_port().Eval(context)
