@@ -39,7 +39,6 @@ from scooter_drake.diagnosis.likelihood import (
 from scooter_drake.effects import registry
 from scooter_drake.evaluation.evaluator import Case, ModelEvaluator
 from scooter_drake.parameters import ParameterSet
-from scooter_drake.schema import DECK_SIGNALS, WHEEL_SIGNALS
 
 DEFAULT_SIGNALS = (
     "ax_deck_mps2",
@@ -49,17 +48,6 @@ DEFAULT_SIGNALS = (
     "gyro_thigh_z_radps",
     "gyro_shank_z_radps",
 )
-
-#: Not used to size an effect acting before the onset when the deck accelerometer is there: the
-#: wheel speeds are the integral of the whole record's acceleration, so a launch unlike the
-#: model's shifts the whole speed trace in time, and compared sample by sample the shift reads
-#: as a force. Measured on a truth with another tyre law (its driven wheel slips 7-23 % in the
-#: traction-limited launch, where the curve's shape, not a resistance, sets the acceleration):
-#: a 0.6 m^2 drag area was sized 0.756 m^2 with the wheel speeds, 0.770 m^2 without the driven
-#: one alone, 0.660 m^2 on the accelerometer alone. The accelerometer measures the force at
-#: each instant. The whole-record check (verdict) still compares every signal, so a launch
-#: unlike the model's shows there.
-RECORD_EXCLUDED = WHEEL_SIGNALS
 
 
 @dataclasses.dataclass(frozen=True)
@@ -269,18 +257,10 @@ class EffectModel:
         self.cells = other.cells
         return self
 
-    @property
-    def record_signals(self) -> tuple:
-        """The signals an effect acting before the onset is sized on: with the deck
-        accelerometer among them, all but the wheel speeds (:data:`RECORD_EXCLUDED`)."""
-        if not any(s in self.signals for s in DECK_SIGNALS):
-            return tuple(self.signals)
-        return tuple(s for s in self.signals if s not in RECORD_EXCLUDED)
-
     def score_frames(self, frames: dict, runs) -> ResidualScore:
         self.label_cells(runs, frames)
         if self.record:  # each run's record before its own onset
-            return score(frames, runs, self.noise, None, self.record_signals, math.inf, 0.0,
+            return score(frames, runs, self.noise, None, self.signals, math.inf, 0.0,
                          self.cells)  # fmt: skip
         return score(
             frames, runs, self.noise, self.base.maneuver.t_brake_s, self.signals,
