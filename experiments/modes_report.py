@@ -28,6 +28,7 @@ WINDOW_S = (0.3, 2.0)
 def rider_report(rider: str) -> tuple[pd.DataFrame, pd.DataFrame]:
     config = SimulationConfig()
     config.model.rider = rider
+    config.numerics.static_term_period_s = 0.0  # the linearised step evaluates S every step
     start = time.perf_counter()
     saved = cruise_state(config)
     cruise_wall = time.perf_counter() - start

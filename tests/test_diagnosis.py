@@ -147,6 +147,7 @@ def test_null_control_reports_nothing_significant(tmp_path_factory):
     assert diagnosis.verdict == "nothing_found" and diagnosis.adequate, diagnosis.record_before
 
 
+@pytest.mark.slow  # the default run keeps the lever-gated truth-only case (below)
 def test_effect_left_out_of_the_library_shows_its_form(tmp_path_factory):
     """Drag injected, aero_drag not offered: the residual force must follow -c v^2 with
     c = rho C_d A / 2 = 1.2 * 0.6 / 2 = 0.36 N/(m/s)^2 (the model's speed is used, so within

@@ -95,7 +95,10 @@ def test_the_force_law_names_the_truth_only_force(campaign, name, terms):
     assert campaign(name).laws["simulated"].terms != terms  # what the equation error fixes
 
 
-@pytest.mark.parametrize("name", list(TRUTHS))
+@pytest.mark.parametrize(
+    "name",  # the viscous law acts before the onset: closed on whole records (slow)
+    ["lever_drag", pytest.param("viscous", marks=pytest.mark.slow)],
+)
 def test_the_law_fitted_in_closed_loop_removes_most_of_the_residual(campaign, name):
     c = campaign(name)
     law = c.laws["measured"]

@@ -10,6 +10,7 @@ analysis of :mod:`scooter_drake.modes.modal` weighs the modes with.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 
 import numpy as np
@@ -365,10 +366,16 @@ def cruise_linearization(
     """:func:`linearize_step` about the saved cruise (``simulate.cruise_state(config)``).
 
     ``motor_margin_radps``: see :func:`_below_motor_cutoff` (0 to linearise at the saved state
-    as it is). ``kwargs`` go to :func:`linearize_step`.
+    as it is). ``kwargs`` go to :func:`linearize_step`. The step is that of ``config`` with the
+    rider's static term S evaluated at every step (``numerics.static_term_period_s = 0``): a
+    held S is a sampled state of its own, not part of the plant's step map (at the cruise the
+    two agree to 0.03 % in the peaks, docs/results/benchmarks.md). A ``saved`` state must come
+    from that config too.
     """
     from scooter_drake.simulate import cruise_state
 
+    config = copy.deepcopy(config)
+    config.numerics.static_term_period_s = 0.0
     saved = cruise_state(config) if saved is None else saved
     built = MakeScooterDiagram(config)
     context = _context_from_saved(built, saved)

@@ -197,7 +197,8 @@ def cruise_modes(
 ) -> pd.DataFrame:
     """In-plane oscillatory modes below ``max_frequency_hz`` about steady cruise (25 km/h).
 
-    ``saved``: a cruise state of ``config`` (``simulate.cruise_state``) to skip re-simulating it.
+    ``saved``: a cruise state of ``config`` with ``numerics.static_term_period_s = 0``
+    (``simulate.cruise_state``; see :func:`cruise_linearization`) to skip re-simulating it.
     See :func:`modes_table` for the columns.
     """
     config = config or SimulationConfig()
