@@ -32,13 +32,13 @@ import time
 import xml.etree.ElementTree as ET
 
 import numpy as np
+from callback_timing import instrumented
 
 from scooter_drake import rider, simulate
 from scooter_drake.config import SimulationConfig
 from scooter_drake.diagram import MakeScooterDiagram
 from scooter_drake.evaluation.cost import DEFAULT_SIGNALS
 from scooter_drake.simulate import cruise_state
-from scooter_drake.systems import joint_control, tyre
 
 TARGET_STEP_US = 750.0
 TARGET_RESTART_S = 0.3
@@ -63,35 +63,6 @@ def braking(config: SimulationConfig, level: float = 1.0) -> SimulationConfig:
     return dataclasses.replace(
         config, maneuver=dataclasses.replace(config.maneuver, braking_level=level)
     )
-
-
-@contextlib.contextmanager
-def instrumented(totals: collections.Counter):
-    """Accumulate the wall time of the Python callbacks in ``totals`` [s] while active."""
-    targets = [
-        (joint_control.RiderJointController, "_calc", "S (rider joint controller, Python)"),
-        (tyre.TyreSystem, "_CalcSpatialForces", "tyre system (Python step + forces)"),
-    ]
-    saved = []
-    for cls, name, label in targets:
-        original = getattr(cls, name, None)
-        if original is None:
-            continue
-
-        def wrapped(*args, _original=original, _label=label, **kwargs):
-            start = time.perf_counter()
-            try:
-                return _original(*args, **kwargs)
-            finally:
-                totals[_label] += time.perf_counter() - start
-
-        saved.append((cls, name, original))
-        setattr(cls, name, wrapped)
-    try:
-        yield
-    finally:
-        for cls, name, original in saved:
-            setattr(cls, name, original)
 
 
 @contextlib.contextmanager

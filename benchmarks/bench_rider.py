@@ -8,10 +8,11 @@ Prints, at the given time step:
   * where a plant step's time goes: the Python callbacks (tyre system, rider joint controller),
     timed inside the run, and the rest (Drake's C++: SAP contact solve, multibody, sensors).
 
-    python benchmarks/bench_rider.py [--time-step 0.005] [--static-term-period 0.1]
+    python benchmarks/bench_rider.py [--time-step 0.005] [--static-term-period 0]
 
-(``--static-term-period``: numerics.static_term_period_s, S held between samples; 0, the
-default, computes S at every step. benchmarks/bench_anatomical_paths.py compares the two.)
+(``--static-term-period``: numerics.static_term_period_s, S held between samples; default
+the config's 0.1 s, 0 computes S at every step. benchmarks/bench_anatomical_paths.py compares
+the two.)
 """
 
 import argparse
@@ -19,46 +20,27 @@ import collections
 import dataclasses
 import time
 
+from callback_timing import instrumented
+
 from scooter_drake.config import SimulationConfig
 from scooter_drake.diagram import MakeScooterDiagram
 from scooter_drake.simulate import cruise_state, run, set_initial_state, simulate_from
-from scooter_drake.systems import joint_control, tyre
 
 TARGET_FULL_S = 2.0
 TARGET_RESTART_S = 0.1
 
 
-def instrument(totals: collections.Counter, counts: collections.Counter) -> None:
-    """Accumulate the wall time of the Python callbacks in ``totals`` (seconds)."""
-    targets = [
-        # The tyre step runs inside the first output evaluated each step (the spatial forces).
-        (tyre.TyreSystem, "_CalcSpatialForces", "tyre system (step + forces)"),
-        (joint_control.RiderJointController, "_calc", "rider joint controller (S term)"),
-    ]
-    for cls, name, label in targets:
-        original = getattr(cls, name)
-
-        def wrapped(*args, _original=original, _label=label, **kwargs):
-            start = time.perf_counter()
-            try:
-                return _original(*args, **kwargs)
-            finally:
-                totals[_label] += time.perf_counter() - start
-                counts[_label] += 1
-
-        setattr(cls, name, wrapped)
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--time-step", type=float, default=None)
-    parser.add_argument("--static-term-period", type=float, default=0.0)
+    parser.add_argument("--static-term-period", type=float, default=None)
     args = parser.parse_args()
     config = SimulationConfig()
     config.model.rider = "anatomical"
     if args.time_step:
         config.numerics.time_step_s = args.time_step
-    config.numerics.static_term_period_s = args.static_term_period
+    if args.static_term_period is not None:
+        config.numerics.static_term_period_s = args.static_term_period
     step = config.numerics.time_step_s
     duration = config.maneuver.duration_s
 
@@ -91,14 +73,14 @@ def main() -> None:
     )
 
     totals, counts = collections.Counter(), collections.Counter()
-    instrument(totals, counts)
-    built = MakeScooterDiagram(config)
-    context = built.diagram.CreateDefaultContext()
-    set_initial_state(built, context)
     span = 3.0
-    start = time.perf_counter()
-    run(built, context, span)
-    wall = time.perf_counter() - start
+    with instrumented(totals, counts):  # before the build: the ports bind the callbacks
+        built = MakeScooterDiagram(config)
+        context = built.diagram.CreateDefaultContext()
+        set_initial_state(built, context)
+        start = time.perf_counter()
+        run(built, context, span)
+        wall = time.perf_counter() - start
     steps = span / step
     python = sum(totals.values())
     print(

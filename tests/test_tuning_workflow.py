@@ -10,11 +10,11 @@ import time
 import numpy as np
 import pandas as pd
 import pytest
+from tiny_data import rear_brake
 
 from scooter_drake.config import SimulationConfig, dump_config
 from scooter_drake.evaluation.prepared import prepare_run
 from scooter_drake.evaluation.validation import write_report
-from scooter_drake.parameters import Parameter, ParameterSet
 from scooter_drake.runs import read_dataset
 from scooter_drake.runs.rig import RigConfig, run_rig
 from scooter_drake.tuning.objective import BrakingObjective
@@ -45,21 +45,6 @@ def dataset(tmp_path_factory):
     return folder
 
 
-def rear_brake_parameter():
-    return ParameterSet(
-        [
-            Parameter(
-                name="rear_brake_Nm",
-                path="powertrain.rear_brake_torque_Nm",
-                lower=10.0,
-                upper=40.0,
-                initial=30.0,
-                unit="N m",
-            )
-        ]
-    )
-
-
 def test_prepared_runs_are_aligned_filtered_and_timed(dataset):
     runs = read_dataset(dataset)
     prepared = prepare_run(runs[0], SIGNALS)
@@ -70,7 +55,7 @@ def test_prepared_runs_are_aligned_filtered_and_timed(dataset):
 
 def test_tuning_recovers_the_injected_brake_torque(dataset):
     runs = tuple(prepare_run(r, SIGNALS) for r in read_dataset(dataset))
-    parameters = rear_brake_parameter()
+    parameters = rear_brake()
     objective = BrakingObjective(short_lumped(), parameters, runs, SIGNALS).precompute()
     assert objective.cruise_neutral  # brakes act after the onset: one cruise serves all x
     problem = TuningProblem(parameters, objective)
@@ -114,7 +99,7 @@ def test_killed_tuning_resumes_from_its_checkpoint(dataset, tmp_path):
     model = tmp_path / "model.yaml"
     model.write_text(dump_config(short_lumped()))
     parameters = tmp_path / "parameters.yaml"
-    rear_brake_parameter().to_yaml(parameters)
+    rear_brake().to_yaml(parameters)
     out = tmp_path / "tuned.yaml"
     command = [
         sys.executable, "-m", "scooter_drake.cli", "tune", str(dataset), "--out", str(out),

@@ -48,6 +48,7 @@ def rear_brake() -> ParameterSet:
                 lower=10.0,
                 upper=40.0,
                 initial=30.0,
+                unit="N m",
             )
         ]
     )
