@@ -191,9 +191,30 @@ def assert_law_closes(verdict, terms, coefficient):
     ids=["viscous", "braking_drag"],
 )
 def test_more_truth_only_effects(tmp_path_factory, hook, terms, coefficient):
+    """No library effect is named, not even as a partial cause."""
     diagnosis, verdict = truth_only_case(tmp_path_factory, hook)
-    assert diagnosis.verdict != "explained" and not diagnosis.adequate, diagnosis.chosen
+    assert diagnosis.verdict == "nothing_found" and not diagnosis.adequate, diagnosis.chosen
+    assert diagnosis.chosen == (), diagnosis.table
     assert_law_closes(verdict, terms, coefficient)
+
+
+@pytest.mark.slow
+def test_viscous_force_is_not_taken_for_drag_by_its_form(tmp_path_factory):
+    """The viscous truth-only force with only the before-onset candidates offered: a drag area
+    of about 0.95 m^2 fits it in part (significant, plausible, refuting no phase; with five
+    candidates a road friction level happens to rank above it). The form test rejects it:
+    the residual's force law is v, and v^2 fits it worse."""
+    data = controlled_rig(short(), tmp_path_factory.mktemp("data"), extra_systems=(viscous,))
+    diagnosis = diagnose(
+        data, tmp_path_factory.mktemp("report"), model=short(), progress=False, workers=2,
+        candidates=["aero_drag", "rolling_resistance", "road_grade"], max_effects=1,
+    )  # fmt: skip
+    proof_line("truth-only viscous, before-onset candidates", diagnosis)
+    assert diagnosis.chosen == () and diagnosis.verdict == "nothing_found", diagnosis.table
+    drag = diagnosis.table.set_index("effect").loc["aero_drag"]
+    assert drag["significant"], diagnosis.table  # the case the form test is for
+    reasons = {r["effect"]: r["reason"] for r in diagnosis.rejected}
+    assert reasons.get("aero_drag") == "of another form", diagnosis.rejected
 
 
 def test_truth_only_effect_is_not_explained_by_a_library_effect(tmp_path_factory):

@@ -13,7 +13,7 @@ import pandas as pd
 import pytest
 
 from scooter_drake.diagnosis.effect_model import NoiseFloor
-from scooter_drake.diagnosis.likelihood import score
+from scooter_drake.diagnosis.likelihood import block_slopes, score
 from scooter_drake.evaluation.prepared import PreparedRun
 
 DT = 0.005
@@ -73,3 +73,41 @@ def test_accelerometer_offset_is_a_nuisance_the_gyro_offset_is_not():
     gyro = _score(_run("gyro_trunk_y_radps", bias=2 * SIGMA), "gyro_trunk_y_radps", _cells())
     assert ax.j < 0.01 * 2000  # every cell back at the noise
     assert gyro.j == pytest.approx(2000 * math.log(1 + 4), rel=0.05)
+
+
+def test_block_slope_of_a_ramp_and_of_white_noise():
+    """A ramp a i (i the sample) has the block slope a over n = 0.2 s / 5 ms = 40 samples, in
+    units of the slope's noise sd 1 / sqrt(sum (i - mean)^2) = 1 / sqrt(40 (40^2 - 1) / 12):
+    a sqrt(5330); white noise of unit sd gives unit-variance slopes."""
+    t = np.arange(200) * DT
+    cruise = np.full(200, "cruise", dtype=object)
+    slopes, labels = block_slopes(0.5 * np.arange(200.0), cruise, t)
+    assert len(slopes) == 5 and set(labels) == {"cruise"}
+    assert slopes == pytest.approx(0.5 * math.sqrt(40 * (40**2 - 1) / 12))
+    noise = np.random.default_rng(1).standard_normal(40_000)
+    white, _ = block_slopes(noise, np.full(40_000, "cruise", dtype=object), np.arange(40_000) * DT)
+    assert len(white) == 1000 and np.var(white) == pytest.approx(1.0, abs=0.15)  # 3 sd of var
+
+
+def test_block_slopes_keep_standstill_and_stay_within_a_phase():
+    labels = np.array(["standstill"] * 30 + ["acceleration"] * 50 + ["cruise"] * 80, dtype=object)
+    z = np.arange(160.0)
+    slopes, out = block_slopes(z, labels, np.arange(160) * DT)
+    # 30 standstill levels as they are; one block of 40 in the 50 acceleration samples; two
+    # in the 80 cruise samples (no block spans the acceleration-cruise boundary)
+    assert list(out) == ["standstill"] * 30 + ["acceleration"] + ["cruise"] * 2
+    assert slopes[:30] == pytest.approx(z[:30])
+
+
+def test_wheel_speed_offset_counts_as_a_level_not_as_a_slope():
+    """A 3 sigma offset of a wheel speed over the cruise: as levels its cell's J is
+    n ln(1 + 9); by slopes the offset has no slope and the cell is at the noise."""
+    run = _run("omega_rear_radps")
+    t = run.data.time_s.to_numpy()
+    run.data.loc[(t >= 2.0) & (t < T_B), "omega_rear_radps"] += 3 * SIGMA
+    noise = NoiseFloor({("r1", "omega_rear_radps"): SIGMA})
+    args = (_frame("omega_rear_radps"), [run], noise, None, ["omega_rear_radps"], math.inf, 0.0)
+    levels = score(*args, _cells())
+    slopes = score(*args, _cells(), slopes=True)
+    assert levels.j == pytest.approx(600 * math.log(10.0), rel=0.05)  # 3 s of cruise
+    assert slopes.j < 0.02 * levels.j

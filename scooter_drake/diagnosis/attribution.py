@@ -90,6 +90,7 @@ class CandidateResult:
     wall_time_s: float
     uncertainty: np.ndarray  # 1-sigma from the curvature of the fit objective (nan if unknown)
     record: bool = False  # fitted and scored on the whole record (else the braking window)
+    through_braking: bool = False  # ... the record through the braking (EffectModel)
 
 
 def _uncertainty(model: EffectModel, x, base_value, n_eff) -> np.ndarray:
@@ -142,6 +143,7 @@ def fit_candidate(model: EffectModel, held_out_runs=(), *, max_evaluations: int 
         wall_time_s=time.perf_counter() - start,
         uncertainty=sigma,
         record=bool(model.record),
+        through_braking=bool(model.through_braking),
     )
 
 
@@ -353,7 +355,8 @@ def deletion_tests(
         if others:
             keep = [i for i, p in enumerate(joint.names) if not p.startswith(name + ".")]
             model = EffectModel(base, tuple(others), effect_parameters(others), fit_runs,
-                                noise, tuple(signals), record=joint.record)  # fmt: skip
+                                noise, tuple(signals), record=joint.record,
+                                through_braking=joint.through_braking)  # fmt: skip
             model.speed_factor = dict(speed_factor or {})
             x = joint.x[keep]
             without_fit = model.score_at(x)

@@ -16,9 +16,15 @@ Two ways to simulate a candidate, by where its effect acts:
   onset are the residuals insensitive to them (Gertler's structured residuals), so such an
   effect is sized where nothing else the model gets wrong in the braking can bias it. (Fitted
   on the braking window, another tyre law than the model's biased a drag area by +20 %, and
-  the whole record including the braking by +21 %; the record before the onset, see
-  docs/results/diagnosis-proofs.md.) The braking then tests it: the whole-record evidence
-  (:mod:`~scooter_drake.diagnosis.evidence`) refutes an effect that makes any phase worse.
+  the whole record including the braking by +21 %, docs/results/diagnosis-proofs.md.) The
+  braking then tests it: the whole-record evidence (:mod:`~scooter_drake.diagnosis.evidence`)
+  refutes an effect that makes any phase worse. Effects of both kinds fitted together (a drag
+  and a brake lag, in a joint refit or a deletion test) are fitted on the record through the
+  braking window (``through_braking``): cut at the onset, the record could not tell that the
+  brake lag is needed. ``wheel_slopes`` (off by default) compares the
+  wheel speeds there by their slopes instead of their levels
+  (:data:`~scooter_drake.diagnosis.likelihood.SLOPE_SIGNALS`; why it is off: the module
+  docstring there).
 
 The likelihood (:mod:`~scooter_drake.diagnosis.likelihood`) is the same in both; its cells are
 the base model's phases of the window or of the record.
@@ -106,12 +112,21 @@ class EffectModel:
     post_s: float = 2.0
     settle_s: float = 3.0
     record: bool | None = None  # whole-record fit; None: when an effect acts before the onset
+    wheel_slopes: bool = False  # record fits: wheel speeds by their slopes (likelihood docs)
+    # record fits: the record through the braking window, not only up to the onset; None:
+    # when the effects mix both kinds (a drag and a brake lag fitted together: the brake
+    # acts only after the onset, and a record cut there could not tell it is needed)
+    through_braking: bool | None = None
 
     def __post_init__(self):
         self.speed_factor: dict = {}  # run_id -> measured / model cruise wheel speed (match_speeds)
         self.cells: dict = {}  # run_id -> likelihood.cell_labels of the base model (no effects)
         if self.record is None:
             self.record = bool(self.effect_names) and not self.after_onset
+        if self.through_braking is None:
+            known = registry()
+            kinds = {known[name].acts_before_onset for name in self.effect_names}
+            self.through_braking = bool(self.record) and len(kinds) > 1
         # after-onset effects restart just before the residual window (the restarted run's
         # first logged sample is not a settled measurement, and the window must be simulated);
         # the others from the base cruise settle_s before the onset, to re-settle with the effect
@@ -216,7 +231,9 @@ class EffectModel:
         from scooter_drake.simulate import SimulationDivergedError
 
         config = self.config_at(x) if self.parameters is not None else self._effect_base()
-        frames = simulate_records(config, runs, self.speed_factor or None, until_onset=True)
+        frames = simulate_records(
+            config, runs, self.speed_factor or None, until_onset=not self.through_braking
+        )
         diverged = [run_id for run_id, frame in frames.items() if frame is None]
         if diverged:
             raise SimulationDivergedError(f"whole-record simulation of {diverged} diverged")
@@ -245,7 +262,8 @@ class EffectModel:
             return self
         if frames is None or self.effect_names:
             plain = EffectModel(self.base, (), None, tuple(runs), self.noise, self.signals,
-                                self.pre_s, self.post_s, self.settle_s, self.record)  # fmt: skip
+                                self.pre_s, self.post_s, self.settle_s, self.record,
+                                through_braking=self.through_braking)  # fmt: skip
             plain.speed_factor = dict(self.speed_factor)
             frames = plain.simulate(np.zeros(0), runs)
         for r in runs:
@@ -259,9 +277,10 @@ class EffectModel:
 
     def score_frames(self, frames: dict, runs) -> ResidualScore:
         self.label_cells(runs, frames)
-        if self.record:  # each run's record before its own onset
-            return score(frames, runs, self.noise, None, self.signals, math.inf, 0.0,
-                         self.cells)  # fmt: skip
+        if self.record:  # each run's record before its own onset (or through the braking)
+            post_s = self.post_s if self.through_braking else 0.0
+            return score(frames, runs, self.noise, None, self.signals, math.inf, post_s,
+                         self.cells, slopes=self.wheel_slopes)  # fmt: skip
         return score(
             frames, runs, self.noise, self.base.maneuver.t_brake_s, self.signals,
             self.pre_s, self.post_s, self.cells,

@@ -2,19 +2,33 @@
 
 :class:`Evidence` holds the floors of a campaign (:mod:`scooter_drake.diagnosis.verdict`) and
 the whole-record residual table of the model the selection stands on. A candidate that enters
-a forward step is accepted only when its fitted parameters are physically plausible and adding
-it refutes no phase of the record; otherwise it is rejected with the reason, and the next
-entering candidate of the step is tried.
+a forward step is accepted only when its fitted parameters are physically plausible, its
+force has the form of the residual's force law, and adding it refutes no phase of the record;
+otherwise it is rejected with the reason, and the next entering candidate of the step is tried.
+
+The form test is the fault-signature match of model-based fault isolation (Gertler 1998,
+Isermann 2006) on the equation error. An effect that declares the terms of the force it adds
+(``Effect.force_law_terms``: ``v^2`` for drag) is rejected when the base model's residual
+force law (:mod:`~scooter_drake.diagnosis.laws`, the braking phase) is significant, holds
+none of them (other than a constant), and the law made of the effect's terms (and the law's
+constant, when it has one: a sensor bias or a lever-level offset of the run) fits the
+residual worse by more than ``LAW_BIC_THRESHOLD`` in BIC. A viscous force -3 v outside the
+library was fitted as a drag area of 0.95 m^2, significant, plausible and refuting no phase;
+its law is ``v``, and ``v^2`` fits the residual clearly worse. Rolling resistance declares no
+form: a constant in the law also stands for the runs' sensor biases and lever levels, and
+under scatter the law of an injected rolling resistance came out ``v``.
 """
 
 from __future__ import annotations
 
 import copy
 import dataclasses
+import math
 
 import pandas as pd
 
 from scooter_drake.config import SimulationConfig
+from scooter_drake.diagnosis.laws import LAW_BIC_THRESHOLD
 from scooter_drake.diagnosis.verdict import (
     Floors,
     implausible_values,
@@ -47,6 +61,7 @@ class Evidence:
     current: pd.DataFrame  # ... of the model the selection stands on
     rejected: list = dataclasses.field(default_factory=list)  # dicts, see :meth:`check`
     executor: object = None  # the runs' simulations run in parallel on it (None: in process)
+    force_law: object = None  # laws.ResidualLaw of the base model's residual force (or None)
 
     @classmethod
     def of(cls, model: SimulationConfig, runs, signals, noise, speed_factor, executor=None):
@@ -70,6 +85,10 @@ class Evidence:
                 {"effect": name, "reason": "implausible", "detail": "; ".join(implausible)}
             )
             return None
+        conflict = self.form_conflict(name)
+        if conflict:
+            self.rejected.append({"effect": name, "reason": "of another form", "detail": conflict})
+            return None
         table = self.table(with_values(on_top, result))
         worse = refutation(table, self.current)
         if len(worse):
@@ -82,6 +101,30 @@ class Evidence:
             self.rejected.append({"effect": name, "reason": "refuted", "detail": detail})
             return None
         return table
+
+    def form_conflict(self, name: str) -> str | None:
+        """Why effect ``name``'s force does not have the form of :attr:`force_law` (None: it
+        has, it declares no form, or there is no significant law); module docstring."""
+        from scooter_drake.effects import registry
+
+        law, form = self.force_law, registry()[name].force_law_terms
+        if law is None or not form or not law.significant:
+            return None
+        if (set(form) - {"1"}) & set(law.terms):  # the law holds the form (and more)
+            return None
+        # The law's constant stays beside the form: a per-run accelerometer bias and a lever
+        # level off its nominal value read as a constant force in the braking too; so a
+        # constant in the law is no evidence for an effect of the form "1", which is tested
+        # as the law "1" against the law's other terms.
+        tested = (("1",) if "1" in law.terms and "1" not in form else ()) + tuple(form)
+        gap = law.form_gap(tested)  # inf: the form was not tried, no evidence against it
+        if not math.isfinite(gap) or gap <= LAW_BIC_THRESHOLD:
+            return None
+        return (
+            f"the base model's residual force follows {' + '.join(law.terms)} in the braking "
+            f"phase; a law of {name}'s form ({' + '.join(tested)}) fits it worse by delta BIC "
+            f"{gap:.0f}"
+        )
 
     def verdict(self, chosen, final: SimulationConfig):
         """(verdict, adequate, remaining over floor, worst signal, worst phase, final table)."""

@@ -130,6 +130,18 @@ class ResidualLaw:
     def significant(self) -> bool:
         return bool(self.terms) and self.delta_bic < -LAW_BIC_THRESHOLD
 
+    def form_gap(self, terms: Sequence[str]) -> float:
+        """BIC of the law made of exactly ``terms`` minus the selected law's BIC (inf when
+        that subset was not tried): above :data:`LAW_BIC_THRESHOLD` the residual clearly
+        does not have that form."""
+        if not len(self.subsets):
+            return math.inf
+        wanted = set(terms)
+        same = self.subsets["terms"].map(lambda text: set(text.split(" + ")) == wanted)
+        if not same.any():
+            return math.inf
+        return float(self.subsets.loc[same, "delta_bic"].iloc[0]) - self.delta_bic
+
     def describe(self) -> str:
         where = f"{self.window}, {self.n_runs} runs pooled, {self.n} samples"
         if not self.significant:
@@ -412,7 +424,7 @@ def _select_law(pool: _Pool, terms: tuple, max_terms: int) -> dict:
         "empty_rmse": float(np.sqrt(np.mean(y**2))),
         "n": n,
         "n_runs": pool.n_runs,
-        "subsets": table.drop(columns=["cols", "beta"]).head(12),
+        "subsets": table.drop(columns=["cols", "beta"]),
     }
 
 

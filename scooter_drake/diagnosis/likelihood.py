@@ -32,6 +32,24 @@ of a record, else the cruise before the onset). Otherwise a fixed 0.02 m/s^2 bia
 0.005 % "significant" on data with none. An effect that only offsets the accelerometer (a
 grade at standstill) is then seen by what it does to the motion (the wheel speeds).
 
+Wheel speeds by their slopes (``score(..., slopes=True)``, :data:`SLOPE_SIGNALS`; an option of
+whole-record fits, ``EffectModel.wheel_slopes``, **off by default**): the least-squares slope of
+the residual over consecutive blocks of :data:`SLOPE_BLOCK_S` within one phase, in units of
+its noise if the noise were white (sigma / sqrt(sum (i - i_mean)^2)); standstill keeps the
+levels. A wheel speed is the time integral of the force balance, so its level carries every
+earlier force error for the rest of the acceleration: under another tyre law than the
+model's, the traction-limited launch leaves the model's speed ahead for seconds, and a drag
+area fitted on the levels absorbed that lag (0.756 m^2 for 0.6 injected); by the slopes, the
+force balance at each moment (the derivative prefilter of output-error identification,
+Ljung, System Identification, 1999, section 14.4), 0.660 m^2. It is off because on it
+before-onset candidates became "significant" where nothing acts before the onset (a drag
+area of 0.51 m^2 chosen for a brake lag on a wet road; docs/results/diagnosis-proofs.md). The
+likely cause, not yet shown: the rig's wheel speeds are quantised (0.05 rad/s); where a
+speed changes slowly the quantisation error is a sawtooth, not white, and its slope over a
+block can reach about 6 white-noise slope sd (q / n against (q / sqrt 12) / sqrt(n^3 / 12)).
+A slope noise measured on the run, as :class:`NoiseFloor` measures the level's, is the next
+step.
+
 ``BIC = (N_eff / N) J + k ln(N_eff)`` with k fitted parameters and ``N_eff = N (1 - rho) /
 (1 + rho)`` for residuals of lag-1 autocorrelation rho (Bartlett), from the candidate's own
 residual (under the hypothesis that the candidate is right, it is the noise); with one cell it
@@ -65,6 +83,11 @@ MIN_CELL_SAMPLES = 20  # a smaller phase of a run pools with its "braking" cell
 #: sheet, the size of a 0.2 % grade at standstill); its offset per run is a nuisance.
 #: The gyroscopes' biases are not: the library's gyro_bias effect is their model.
 OFFSET_SIGNALS = ("ax_deck_mps2",)
+#: Signals compared by their slopes before the onset in whole-record fits (module docstring).
+SLOPE_SIGNALS = WHEEL_SIGNALS
+#: Block of a slope [s]: 40 samples at 5 ms, a slope noise of sigma / 73 per sample step (a
+#: wheel-speed noise of 0.02 rad/s reads 0.055 rad/s^2), short against a 1-2 s launch.
+SLOPE_BLOCK_S = 0.2
 
 
 @dataclasses.dataclass
@@ -156,6 +179,32 @@ def _without_offset(r: np.ndarray, labels: np.ndarray | None) -> np.ndarray:
     return r - float(np.mean(r[steady]))
 
 
+def block_slopes(z: np.ndarray, labels: np.ndarray, t: np.ndarray) -> tuple:
+    """(slopes, labels) of ``z`` (noise units) over blocks of :data:`SLOPE_BLOCK_S` within each
+    run of equal labels, each slope in units of its own noise sd; "standstill" samples are
+    kept as they are, and a segment's last partial block is dropped."""
+    if len(t) < 2:
+        return z, labels
+    n = max(int(round(SLOPE_BLOCK_S / float(np.median(np.diff(t))))), 3)
+    i = np.arange(n) - (n - 1) / 2.0
+    norm = math.sqrt(float(i @ i))
+    values, names = [], []
+    edges = np.flatnonzero(labels[1:] != labels[:-1]) + 1
+    for start, stop in zip(np.r_[0, edges], np.r_[edges, len(z)], strict=True):
+        label, segment = labels[start], z[start:stop]
+        if label == "standstill":
+            values.append(segment)
+            names.append(np.full(len(segment), label, dtype=object))
+            continue
+        k = len(segment) // n
+        if k:
+            values.append(segment[: k * n].reshape(k, n) @ i / norm)
+            names.append(np.full(k, label, dtype=object))
+    if not values:
+        return z[:0], labels[:0]
+    return np.concatenate(values), np.concatenate(names)
+
+
 def _cell_j(z: np.ndarray, labels: np.ndarray | None) -> float:
     """J of one run's signal: its cells' n ln(max(mean z^2, 1)) summed."""
     if labels is None:
@@ -167,11 +216,12 @@ def _cell_j(z: np.ndarray, labels: np.ndarray | None) -> float:
     return total
 
 
-def score(frames: dict, runs, noise, t_b_sim, signals, pre_s, post_s, cells=None):
+def score(frames: dict, runs, noise, t_b_sim, signals, pre_s, post_s, cells=None, slopes=False):
     """:class:`ResidualScore` of simulated ``frames`` (by run id) against ``runs``; ``cells``:
     run id -> :func:`cell_labels` of the base model (None: one cell per run and signal).
     ``t_b_sim``: the simulations' onset time [s], or None when each run's simulation has its
-    onset at the run's own (a whole-record simulation)."""
+    onset at the run's own (a whole-record simulation). ``slopes``: the
+    :data:`SLOPE_SIGNALS` by their block slopes (needs ``cells``; module docstring)."""
     rss, n, lagged, squares, j = 0.0, 0, 0.0, 0.0, 0.0
     rows = []
     for run in runs:
@@ -182,11 +232,14 @@ def score(frames: dict, runs, noise, t_b_sim, signals, pre_s, post_s, cells=None
             if signal in OFFSET_SIGNALS:
                 r = _without_offset(r, labels)
             z = r / noise.sd[(run.run_id, signal)]
+            z_labels = labels
+            if slopes and labels is not None and signal in SLOPE_SIGNALS:
+                z, z_labels = block_slopes(z, labels, t)
             rss += float(z @ z)
             n += len(z)
             lagged += float(z[1:] @ z[:-1])
             squares += float(z[:-1] @ z[:-1])
-            j += _cell_j(z, labels)
+            j += _cell_j(z, z_labels)
             rows.append(
                 {
                     "run_id": run.run_id,

@@ -383,6 +383,8 @@ def diagnose(
     checkpoint = FitCheckpoint(out_dir / "checkpoint")
     with make_executor(workers=workers, scheduler=scheduler) as executor:
         evidence = Evidence.of(model, c.runs, c.signals, c.noise, c.speed_factor, executor)
+        analysis = _residual_analysis(model, c.runs, c.signals)
+        evidence.force_law = next((law for law in analysis[2] if law.unit == "N"), None)
         selection, results_of = _forward_selection(
             model, campaign, candidates, evidence, max_effects=max_effects, workers=workers,
             max_evaluations=max_evaluations, progress=progress, executor=executor,
@@ -390,7 +392,7 @@ def diagnose(
         )  # fmt: skip
         _final_check(model, selection, results_of, campaign, max_evaluations)
         paper_runs, cost_signals, before, after = _before_after(model, selection, campaign)
-        diagnosis = _diagnosis_of(model, selection, campaign, evidence, before, after)
+        diagnosis = _diagnosis_of(selection, campaign, evidence, before, after, analysis)
     if not diagnosis.adequate:
         diagnosis.law_loop, diagnosis.law_loop_note = _close_force_law(
             model, diagnosis, campaign, max_evaluations
@@ -404,16 +406,15 @@ def diagnose(
     return diagnosis
 
 
-def _diagnosis_of(model, selection: _Selection, campaign: _Campaign, evidence, before, after):
+def _diagnosis_of(selection: _Selection, campaign: _Campaign, evidence, before, after, analysis):
     """The :class:`Diagnosis` of a finished selection: the verdict on the whole record, the
-    residual analysis of the base model, the error before and after."""
+    residual ``analysis`` of the base model (:func:`_residual_analysis`), the error before and
+    after."""
     chosen, augmented = selection.chosen, selection.augmented
     verdict, adequate, remaining, worst_signal, worst_phase, after_table = evidence.verdict(
         chosen, augmented
     )
-    residual_summary, sparse_terms, laws = _residual_analysis(
-        model, campaign.runs, campaign.signals
-    )
+    residual_summary, sparse_terms, laws = analysis
     judged = evidence.before[evidence.before.n >= MIN_SAMPLES]
     return Diagnosis(
         table=selection.tables[0],

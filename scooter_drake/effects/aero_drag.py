@@ -42,6 +42,7 @@ class AeroDragForce(LeafSystem):
 @register
 class AeroDrag(Effect):
     name = "aero_drag"
+    force_law_terms = ("v^2",)  # -rho C_d A v^2 / 2
     description = "aerodynamic drag of scooter and rider, -1/2 rho CdA v|v| at the rider's CoM"
     parameters = (
         EffectParameter(

@@ -81,6 +81,12 @@ class Effect:
     # ...): the diagnosis then restarts every evaluation from one shared cruise state. True (the
     # safe default) re-settles the cruise with the effect on before each braking run.
     acts_before_onset: ClassVar[bool] = True
+    # The terms (of diagnosis.laws.FORCE_LAW_TERMS) of the longitudinal force the effect adds,
+    # as the deck accelerometer reads it in the braking phase ("v^2" for drag): the diagnosis
+    # rejects the effect when the residual's force law has another form (Evidence.check).
+    # Empty: no such form (sensor, brake and rider effects; a grade, which the accelerometer
+    # does not read: it measures specific force).
+    force_law_terms: ClassVar[tuple[str, ...]] = ()
     # False for effects the diagnosis offers only when named (``candidates``): rider-model
     # changes whose every evaluation re-settles its own cruise (see lumbar_compliance).
     offered_by_default: ClassVar[bool] = True
