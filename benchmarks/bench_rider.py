@@ -30,6 +30,16 @@ TARGET_FULL_S = 2.0
 TARGET_RESTART_S = 0.1
 
 
+def timed_run(config: SimulationConfig, duration_s: float) -> float:
+    """Wall time [s] of ``duration_s`` simulated from the initial state (the build not timed)."""
+    built = MakeScooterDiagram(config)
+    context = built.diagram.CreateDefaultContext()
+    set_initial_state(built, context)
+    start = time.perf_counter()
+    run(built, context, duration_s)
+    return time.perf_counter() - start
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--time-step", type=float, default=None)
@@ -44,12 +54,7 @@ def main() -> None:
     step = config.numerics.time_step_s
     duration = config.maneuver.duration_s
 
-    built = MakeScooterDiagram(config)
-    context = built.diagram.CreateDefaultContext()
-    set_initial_state(built, context)
-    start = time.perf_counter()
-    run(built, context, duration)
-    full = time.perf_counter() - start
+    full = timed_run(config, duration)
     print(
         f"time step {step} s; full {duration:g} s maneuver: {full:.2f} s wall, "
         f"real-time factor {duration / full:.2f}x, {full / (duration / step) * 1e6:.0f} us/step, "
@@ -75,12 +80,7 @@ def main() -> None:
     totals, counts = collections.Counter(), collections.Counter()
     span = 3.0
     with instrumented(totals, counts):  # before the build: the ports bind the callbacks
-        built = MakeScooterDiagram(config)
-        context = built.diagram.CreateDefaultContext()
-        set_initial_state(built, context)
-        start = time.perf_counter()
-        run(built, context, span)
-        wall = time.perf_counter() - start
+        wall = timed_run(config, span)
     steps = span / step
     python = sum(totals.values())
     print(

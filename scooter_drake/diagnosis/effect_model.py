@@ -21,8 +21,8 @@ Two ways to simulate a candidate, by where its effect acts:
   refutes an effect that makes any phase worse. Effects of both kinds fitted together (a drag
   and a brake lag, in a joint refit or a deletion test) are fitted on the record through the
   braking window (``through_braking``): cut at the onset, the record could not tell that the
-  brake lag is needed. ``wheel_slopes`` (off by default) compares the
-  wheel speeds there by their slopes instead of their levels
+  brake lag is needed. ``wheel_slopes`` (off by default) compares the wheel speeds there by
+  their slopes instead of their levels
   (:data:`~scooter_drake.diagnosis.likelihood.SLOPE_SIGNALS`; why it is off: the module
   docstring there).
 

@@ -38,6 +38,7 @@ from scooter_drake.diagnosis.verdict import (
     simulate_records,
     verdict_of,
 )
+from scooter_drake.effects import registry
 
 
 def with_values(config: SimulationConfig, result) -> SimulationConfig:
@@ -105,8 +106,6 @@ class Evidence:
     def form_conflict(self, name: str) -> str | None:
         """Why effect ``name``'s force does not have the form of :attr:`force_law` (None: it
         has, it declares no form, or there is no significant law); module docstring."""
-        from scooter_drake.effects import registry
-
         law, form = self.force_law, registry()[name].force_law_terms
         if law is None or not form or not law.significant:
             return None
