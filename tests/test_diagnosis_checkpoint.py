@@ -149,7 +149,13 @@ def test_candidate_fits_on_a_dask_cluster_equal_the_local_ones(data):
         candidates=["road_friction"], signals=signals, noise=NoiseFloor.from_runs(runs, signals),
         max_evaluations=4, refine=False, progress=False,
     )  # fmt: skip
-    _, _, local = rank_candidates(short(), runs, workers=1, **kwargs)
+    _, base_scores, local = rank_candidates(short(), runs, workers=1, **kwargs)
+    # road friction changes the launch and the braking: fitted on the record through the
+    # braking, and compared with the base model scored on the same samples (a likelihood
+    # ratio needs the same data)
+    fit = local["road_friction"]
+    assert (fit.record, fit.through_braking) == (True, True)
+    assert base_scores[(True, True)][0].n == fit.fit.n
     with LocalCluster(n_workers=1, threads_per_worker=1, processes=True) as cluster:
         _, _, remote = rank_candidates(short(), runs, scheduler=cluster.scheduler_address, **kwargs)
     assert remote["road_friction"].x.tolist() == local["road_friction"].x.tolist()

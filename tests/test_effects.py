@@ -564,3 +564,59 @@ def test_all_effects_together_with_the_anatomical_rider():
     frame = simulate(config)
     assert np.isfinite(frame.to_numpy()).all()
     assert "gyro_shank_z_radps" in frame and frame.time_s.iloc[-1] == pytest.approx(1.4, abs=0.006)
+
+
+AFTER_ONSET = sorted(n for n, cls in registry().items() if not cls.acts_before_onset)
+PLANT_COLUMNS = ("speed_mps", "omega_front_radps", "omega_rear_radps", "ax_deck_mps2")
+
+
+def _before_onset(effects) -> pd.DataFrame:
+    config = short_config(effects)
+    config.maneuver.braking_s = 0.05
+    frame = simulate(config)
+    return frame[frame.time_s < T_B - 0.005]
+
+
+@pytest.fixture(scope="module")
+def base_launch():
+    return _before_onset({})
+
+
+def _off_neutral(cls) -> dict:
+    """A plausible value of every parameter, away from its neutral one (the far end)."""
+    values = {}
+    for p in cls.parameters:
+        low, high = p.plausible_range
+        values[p.name] = high if abs(high - p.neutral) >= abs(low - p.neutral) else low
+    return values
+
+
+@pytest.mark.parametrize("name", AFTER_ONSET)
+def test_an_effect_declared_after_the_onset_leaves_the_motion_before_it(
+    base_launch, name, monkeypatch
+):
+    """``acts_before_onset = False`` lets the diagnosis fit the effect on the braking window
+    alone, restarted from the base model's cruise: the plant's motion before the onset (the
+    launch included) must then be the base model's. Its sensor reading (``measure``) may
+    differ: a sensor effect is judged by the whole record. (Road friction and tyre relaxation
+    failed this: both change the traction-limited launch; and the lever rate faded the
+    throttle from the ramp's end to t_b.)"""
+    cls = registry()[name]
+    if cls.name in ("neuromuscular_delay", "gyro_bias"):  # the anatomical rider's signals
+        pytest.skip("acts on the anatomical rider only")
+    monkeypatch.setattr(cls, "measure", lambda self, frame, values, config: frame)
+    frame = _before_onset({name: _off_neutral(cls)})
+    tolerance = {"ax_deck_mps2": 1e-3}  # m/s^2; speeds 1e-4 m/s, rad/s: far below the noise
+    for column in PLANT_COLUMNS:
+        difference = np.max(np.abs(frame[column].to_numpy() - base_launch[column].to_numpy()))
+        assert difference <= tolerance.get(column, 1e-4), (name, column, difference)
+
+
+def test_road_friction_changes_the_launch(base_launch):
+    """Why road friction is declared to act before the onset: the driven front wheel's launch
+    is traction limited, and a wet road (0.7) lets it spin up far faster than the base model's
+    (the wheel-speed noise is 0.02 rad/s)."""
+    frame = _before_onset({"road_friction": {"level": 0.7}})
+    front = frame.omega_front_radps.to_numpy() - base_launch.omega_front_radps.to_numpy()
+    assert np.max(front) > 1.0
+    assert registry()["road_friction"].acts_before_onset

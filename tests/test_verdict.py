@@ -19,6 +19,7 @@ from scooter_drake.diagnosis.verdict import (
     record_residuals,
     refutation,
     scatter_floor,
+    support,
     verdict_of,
     worst_cell,
 )
@@ -174,6 +175,27 @@ def test_only_cells_at_their_floor_can_refute():
         model_frames(runs, {"braking": 0.5, "cruise": 0.2}), runs, ["ax_deck_mps2"], floors
     )
     assert list(refutation(worse_elsewhere, missing).phase) == ["cruise"]
+
+
+def test_support_is_the_fraction_of_the_excess_residual_a_candidate_removes():
+    """The base model misses 0.5 m/s^2 in the braking (excess mean square 0.25 over the noise
+    floor). A candidate that leaves 0.1 of it removes (0.25 - 0.01) / 0.25 = 96 % of the
+    excess; one that leaves 0.49 removes (0.25 - 0.2401) / 0.25 = 4 %, too little to count as
+    support however many samples make it "significant"; a model at its floor everywhere
+    leaves nothing to explain."""
+    runs = measured_runs()
+    floors = floors_of(runs)
+
+    def table(offset):
+        return record_residuals(model_frames(runs, offset), runs, ["ax_deck_mps2"], floors)
+
+    missing = table({"braking": 0.5})
+    fraction, signal, phase, before, after = support(table({"braking": 0.1}), missing)
+    assert (signal, phase) == ("ax_deck_mps2", "braking")
+    assert fraction == pytest.approx(0.96, abs=0.02)
+    assert after < before
+    assert support(table({"braking": 0.49}), missing)[0] == pytest.approx(0.04, abs=0.01)
+    assert support(table(None), table(None))[:3] == (0.0, "", "")
 
 
 def test_the_model_follows_the_signals_present():

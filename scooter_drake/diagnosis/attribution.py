@@ -55,6 +55,14 @@ from scooter_drake.parameters import Parameter, ParameterSet
 BIC_THRESHOLD = 10.0
 HELD_OUT_THRESHOLD = 2.0
 ENTRY_DROP_PERCENT = 50.0
+#: The fit mode of the braking window (restarted from the cruise): see :func:`fit_mode`.
+WINDOW = (False, False)
+
+
+def fit_mode(model) -> tuple:
+    """(whole record, through the braking) of an EffectModel or a CandidateResult: a candidate
+    is compared with the base model scored on the same samples."""
+    return bool(model.record), bool(model.through_braking)
 
 
 def effect_parameters(names: Sequence[str]) -> ParameterSet:
@@ -115,7 +123,13 @@ def _uncertainty(model: EffectModel, x, base_value, n_eff) -> np.ndarray:
 
 
 def fit_candidate(model: EffectModel, held_out_runs=(), *, max_evaluations: int = 40):
-    """Fit ``model``'s effect parameters (BOBYQA) and score it on fitting and held-out runs."""
+    """Fit ``model``'s effect parameters (BOBYQA) and score it on fitting and held-out runs.
+
+    ``max_evaluations`` is the budget per fitted parameter: a brake lag's dead time and time
+    constant trade against each other along a narrow valley, and with 40 evaluations for both
+    BOBYQA stopped at 38.9 + 81.8 ms on a 40 + 80 ms truth (2.8 x the floor left in the rear
+    wheel's braking); with 80 it converged in 86, at 39.8 + 80.2 ms (session 9).
+    """
     from scooter_drake.tuning.problem import TuningProblem
     from scooter_drake.tuning.solvers import solve
 
@@ -126,7 +140,7 @@ def fit_candidate(model: EffectModel, held_out_runs=(), *, max_evaluations: int 
         method="bobyqa",
         seed=0,
         progress=False,
-        options={"max_evaluations": max_evaluations},
+        options={"max_evaluations": max_evaluations * max(1, len(model.parameters))},
     )
     x = np.asarray(result.x, dtype=float)
     fit = model.score_at(x)
@@ -222,12 +236,13 @@ def rank_candidates(
         model = EffectModel(base, (name,), effect_parameters([name]), fit_runs, noise, signals)
         model.speed_factor = dict(base_model.speed_factor)
         models.append(model.share_cruise_states(base_model))
-    base_scores = {}  # record mode -> (fit, held-out) scores of the base model, its cells shared
-    for record in sorted({False} | {m.record for m in models}):
-        plain = base_model if not record else base_model.plain_as(record=True)
-        base_scores[record] = plain_scores(plain, held_out_runs)
+    # (record, through braking) -> (fit, held-out) scores of the base model, its cells shared
+    base_scores = {}
+    for mode in sorted({WINDOW} | {fit_mode(m) for m in models}):
+        plain = base_model if mode == WINDOW else base_model.plain_as(*mode)
+        base_scores[mode] = plain_scores(plain, held_out_runs)
         for m in models:
-            if m.record == record:
+            if fit_mode(m) == mode:
                 m.share_cells(plain)
     jobs = [(m, held_out_runs, max_evaluations) for m in models]
     where = executor or {"workers": workers, "scheduler": scheduler}
@@ -284,7 +299,7 @@ def held_out_delta(candidate: ResidualScore, base: ResidualScore) -> float:
 
 def candidate_table(results, base_scores: dict):
     """Ranked table: error drop, BIC difference, held-out change, significance; each candidate
-    against the base model scored the same way (``base_scores``: record mode -> (fitting,
+    against the base model scored the same way (``base_scores``: :func:`fit_mode` -> (fitting,
     held-out) scores, :func:`rank_candidates`).
 
     Each comparison (base vs candidate) counts the effective samples of the candidate's own
@@ -294,7 +309,7 @@ def candidate_table(results, base_scores: dict):
     """
     rows = []
     for r in results:
-        base_fit, base_held = base_scores[r.record]
+        base_fit, base_held = base_scores[fit_mode(r)]
         k = len(r.x)
         n_eff = r.fit.n_eff
         bic_base = base_fit.bic(0, n_eff)
@@ -363,12 +378,13 @@ def deletion_tests(
             without_held = model.score_at(x, held_out_runs) if held_out_runs else None
             k = len(keep)
         else:
-            if joint.record not in base_scores:
+            if fit_mode(joint) not in base_scores:
                 plain = EffectModel(base, (), None, fit_runs, noise, tuple(signals),
-                                    record=joint.record)  # fmt: skip
+                                    record=joint.record,
+                                    through_braking=joint.through_braking)  # fmt: skip
                 plain.speed_factor = dict(speed_factor or {})
-                base_scores[joint.record] = plain_scores(plain, held_out_runs)
-            without_fit, without_held = base_scores[joint.record]
+                base_scores[fit_mode(joint)] = plain_scores(plain, held_out_runs)
+            without_fit, without_held = base_scores[fit_mode(joint)]
             k = 0
         row = {
             "effect": name,

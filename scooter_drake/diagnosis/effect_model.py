@@ -21,8 +21,9 @@ Two ways to simulate a candidate, by where its effect acts:
   refutes an effect that makes any phase worse. Effects of both kinds fitted together (a drag
   and a brake lag, in a joint refit or a deletion test) are fitted on the record through the
   braking window (``through_braking``): cut at the onset, the record could not tell that the
-  brake lag is needed. ``wheel_slopes`` (off by default) compares the wheel speeds there by
-  their slopes instead of their levels
+  brake lag is needed; so is an effect that changes the launch and the braking alike
+  (``Effect.fitted_through_braking``: road friction, tyre relaxation). ``wheel_slopes`` (off
+  by default) compares the wheel speeds there by their slopes instead of their levels
   (:data:`~scooter_drake.diagnosis.likelihood.SLOPE_SIGNALS`; why it is off: the module
   docstring there).
 
@@ -115,7 +116,8 @@ class EffectModel:
     wheel_slopes: bool = False  # record fits: wheel speeds by their slopes (likelihood docs)
     # record fits: the record through the braking window, not only up to the onset; None:
     # when the effects mix both kinds (a drag and a brake lag fitted together: the brake
-    # acts only after the onset, and a record cut there could not tell it is needed)
+    # acts only after the onset, and a record cut there could not tell it is needed), or
+    # when an effect declares it (Effect.fitted_through_braking: road friction)
     through_braking: bool | None = None
 
     def __post_init__(self):
@@ -126,7 +128,8 @@ class EffectModel:
         if self.through_braking is None:
             known = registry()
             kinds = {known[name].acts_before_onset for name in self.effect_names}
-            self.through_braking = bool(self.record) and len(kinds) > 1
+            through = any(known[name].fitted_through_braking for name in self.effect_names)
+            self.through_braking = bool(self.record) and (len(kinds) > 1 or through)
         # after-onset effects restart just before the residual window (the restarted run's
         # first logged sample is not a settled measurement, and the window must be simulated);
         # the others from the base cruise settle_s before the onset, to re-settle with the effect
@@ -201,10 +204,12 @@ class EffectModel:
             self.evaluator.prepare(self.cases(runs))
         return self
 
-    def plain_as(self, record: bool) -> "EffectModel":
-        """The model this one stands on (``base``, no candidate), fitted the ``record`` way."""
+    def plain_as(self, record: bool, through_braking: bool = False) -> "EffectModel":
+        """The model this one stands on (``base``, no candidate), scored the ``record`` way
+        (through the braking or not)."""
         out = EffectModel(self.base, (), None, self.runs, self.noise, self.signals,
-                          self.pre_s, self.post_s, self.settle_s, record)  # fmt: skip
+                          self.pre_s, self.post_s, self.settle_s, record,
+                          self.wheel_slopes, through_braking)  # fmt: skip
         out.speed_factor = dict(self.speed_factor)
         return out
 

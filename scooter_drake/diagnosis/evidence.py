@@ -3,7 +3,8 @@
 :class:`Evidence` holds the floors of a campaign (:mod:`scooter_drake.diagnosis.verdict`) and
 the whole-record residual table of the model the selection stands on. A candidate that enters
 a forward step is accepted only when its fitted parameters are physically plausible, its
-force has the form of the residual's force law, and adding it refutes no phase of the record;
+force has the form of the residual's force law, adding it refutes no phase of the record, and
+it explains a good part of the residual of at least one phase (``unsupported`` else);
 otherwise it is rejected with the reason, and the next entering candidate of the step is tried.
 
 The form test is the fault-signature match of model-based fault isolation (Gertler 1998,
@@ -30,12 +31,14 @@ import pandas as pd
 from scooter_drake.config import SimulationConfig
 from scooter_drake.diagnosis.laws import LAW_BIC_THRESHOLD
 from scooter_drake.diagnosis.verdict import (
+    MIN_EXPLAINED_FRACTION,
     Floors,
     implausible_values,
     make_floors,
     record_residuals,
     refutation,
     simulate_records,
+    support,
     verdict_of,
 )
 from scooter_drake.effects import registry
@@ -101,7 +104,26 @@ class Evidence:
             ) + (f"; and {len(worse) - 3} more" if len(worse) > 3 else "")
             self.rejected.append({"effect": name, "reason": "refuted", "detail": detail})
             return None
+        unsupported = self.unsupported(table)
+        if unsupported:
+            self.rejected.append({"effect": name, "reason": "unsupported", "detail": unsupported})
+            return None
         return table
+
+    def unsupported(self, table: pd.DataFrame) -> str | None:
+        """Why the record does not support a candidate whose whole-record table is ``table``
+        (None: it removes at least MIN_EXPLAINED_FRACTION of the excess residual of one
+        (signal, phase) above its floor; :func:`~scooter_drake.diagnosis.verdict.support`)."""
+        fraction, signal, phase, before, after = support(table, self.current)
+        if fraction >= MIN_EXPLAINED_FRACTION:
+            return None
+        if not signal:
+            return "every signal and phase is at its floor without it: nothing to explain"
+        return (
+            f"it explains at most {100 * max(fraction, 0.0):.0f} % of the residual above the "
+            f"floor of any signal and phase ({signal} in the {phase}: {before:.2f} -> "
+            f"{after:.2f} x its floor); at least {100 * MIN_EXPLAINED_FRACTION:.0f} % needed"
+        )
 
     def form_conflict(self, name: str) -> str | None:
         """Why effect ``name``'s force does not have the form of :attr:`force_law` (None: it

@@ -185,7 +185,7 @@ def close_law_loop(
     speed_factor : dict, optional
         run_id -> cruise speed factor (``EffectModel.match_speeds``).
     max_evaluations : int
-        Simulations of the BOBYQA fit.
+        Simulations of the BOBYQA fit per fitted parameter.
     search_span : float
         Search range of each coefficient c: ``c -/+ search_span |c|`` (module docstring).
     height_fraction : float, optional

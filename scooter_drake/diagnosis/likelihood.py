@@ -41,14 +41,15 @@ earlier force error for the rest of the acceleration: under another tyre law tha
 model's, the traction-limited launch leaves the model's speed ahead for seconds, and a drag
 area fitted on the levels absorbed that lag (0.756 m^2 for 0.6 injected); by the slopes, the
 force balance at each moment (the derivative prefilter of output-error identification,
-Ljung, System Identification, 1999, section 14.4), 0.660 m^2. It is off because on it
-before-onset candidates became "significant" where nothing acts before the onset (a drag
-area of 0.51 m^2 chosen for a brake lag on a wet road; docs/results/diagnosis-proofs.md). The
-likely cause, not yet shown: the rig's wheel speeds are quantised (0.05 rad/s); where a
-speed changes slowly the quantisation error is a sawtooth, not white, and its slope over a
-block can reach about 6 white-noise slope sd (q / n against (q / sqrt 12) / sqrt(n^3 / 12)).
-A slope noise measured on the run, as :class:`NoiseFloor` measures the level's, is the next
-step.
+Ljung, System Identification, 1999, section 14.4), 0.660 m^2. It is off because on it a brake
+lag on a wet road (controlled rig) is not found as the pair it is: in session 8 a drag area
+of 0.51 m^2 was chosen; in session 9, with road friction fitted on the record through the
+braking (it changes the traction-limited launch: its launch residual, left by a fit on the
+braking window alone, had gone to drag), drag still ranked first, road friction fitted by
+the slopes was refuted, and the brake lag alone was sized 40 + 68 ms ("partly explained",
+224 -> 162 x floor in the front wheel's acceleration). (Session 8 guessed the wheel speeds'
+quantisation as the cause; the launch residual of road friction was the part found.)
+docs/results/diagnosis-proofs.md.
 
 ``BIC = (N_eff / N) J + k ln(N_eff)`` with k fitted parameters and ``N_eff = N (1 - rho) /
 (1 + rho)`` for residuals of lag-1 autocorrelation rho (Bartlett), from the candidate's own

@@ -27,6 +27,7 @@ import pandas as pd
 from scooter_drake.config import SimulationConfig
 from scooter_drake.diagnosis.attribution import (
     DEFAULT_SIGNALS,
+    WINDOW,
     EffectModel,
     NoiseFloor,
     deletion_tests,
@@ -359,7 +360,7 @@ def diagnose(
     cut-off is scaled so that it cruises at the run's measured speed, for the base model and
     again with every candidate on (its cruise-speed change is then no evidence, as the rider's
     or the motor's speed setting scatters from run to run; the effect shows in the acceleration
-    and the braking).
+    and the braking). ``max_evaluations``: simulations per fitted parameter of each BOBYQA fit.
 
     The candidate fits run on ``workers`` local processes or on the Dask cluster at
     ``scheduler`` (``tcp://host:8786``). Each finished fit is checkpointed in
@@ -399,7 +400,7 @@ def diagnose(
         )
     diagnosis.model_choice = model_choice
     diagnosis.wall_time_s = time.perf_counter() - start
-    base_fit, base_held = selection.scores[False]  # the braking window's
+    base_fit, base_held = selection.scores[WINDOW]  # the braking window's
     fit, held = campaign.fit, campaign.held
     write_report(diagnosis, out_dir, fit, held, base_fit, base_held, paper_runs, cost_signals)
     checkpoint.remove()
@@ -475,4 +476,4 @@ def _joint_refit(model, chosen, augmented, campaign: _Campaign, max_evaluations)
     c = campaign
     joint = EffectModel(model, tuple(chosen), parameters, tuple(c.fit), c.noise, tuple(c.signals))
     joint.speed_factor = dict(c.speed_factor or {})
-    return fit_candidate(joint, tuple(c.held), max_evaluations=max_evaluations * len(chosen))
+    return fit_candidate(joint, tuple(c.held), max_evaluations=max_evaluations)

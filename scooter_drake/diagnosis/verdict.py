@@ -54,6 +54,10 @@ RECORD_PHASES = {
 }
 ADEQUATE_RATIO = 2.0  # residual RMS within twice its floor: at the floor
 REFUTE_FLOOR_VARIANCES = 1.0  # a candidate may not add more mean-square residual than this
+#: A candidate must remove at least this fraction of the excess mean-square residual (above
+#: the floor) of one (signal, phase) above its floor: a 0.017 % grade was "significant" by
+#: its BIC on a tyre-law truth and removed 4 % of the one cell it moved (session 9)
+MIN_EXPLAINED_FRACTION = 0.25
 MIN_SAMPLES = 40  # (signal, phase) cells with fewer samples over all runs are not judged
 VERDICTS = ("explained", "partly_explained", "nothing_found")
 ONSET_TAIL_S = 0.05  # a record "until the onset" ends this long after it [s]
@@ -298,6 +302,25 @@ def refutation(with_effect: pd.DataFrame, without: pd.DataFrame) -> pd.DataFrame
     joined = joined.assign(rise_in_floor_variances=rise)
     worse = joined[rise > REFUTE_FLOOR_VARIANCES]
     return worse[["signal", "phase", "ratio_without", "ratio", "rise_in_floor_variances"]]
+
+
+def support(with_effect: pd.DataFrame, without: pd.DataFrame) -> tuple:
+    """(fraction, signal, phase, ratio without, ratio with) of the (signal, phase) above its
+    floor of which adding an effect removes the largest fraction of the excess mean-square
+    residual, (ms_without - ms) / (ms_without - floor_ms); (0.0, "", "", nan, nan) when no
+    cell is above its floor (there is nothing left to explain).
+
+    The significance of a fit counts every sample, so on a long record a physically
+    negligible parameter can be "significant" by a fraction of a floor variance; an effect
+    that is there explains most of the residual in the cells of its signature."""
+    joined = with_effect.merge(without, on=["signal", "phase"], suffixes=("", "_without"))
+    joined = joined[(joined.n >= MIN_SAMPLES) & (joined.ratio_without > ADEQUATE_RATIO)]
+    if not len(joined):
+        return 0.0, "", "", math.nan, math.nan
+    fraction = (joined.ms_without - joined.ms) / (joined.ms_without - joined.floor_ms)
+    best = joined.loc[fraction.idxmax()]
+    return (float(fraction.max()), str(best.signal), str(best.phase),
+            float(best.ratio_without), float(best.ratio))  # fmt: skip
 
 
 def worst_cell(table: pd.DataFrame) -> tuple[float, str, str]:

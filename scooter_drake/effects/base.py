@@ -81,6 +81,10 @@ class Effect:
     # ...): the diagnosis then restarts every evaluation from one shared cruise state. True (the
     # safe default) re-settles the cruise with the effect on before each braking run.
     acts_before_onset: ClassVar[bool] = True
+    # True for an effect that acts before the onset and as much in the braking (road friction:
+    # the launch and the braking): its whole-record fit runs through the braking window, not
+    # only up to the onset as a drag's or a grade's does.
+    fitted_through_braking: ClassVar[bool] = False
     # The terms (of diagnosis.laws.FORCE_LAW_TERMS) of the longitudinal force the effect adds,
     # as the deck accelerometer reads it in the braking phase ("v^2" for drag): the diagnosis
     # rejects the effect when the residual's force law has another form (Evidence.check).

@@ -48,7 +48,9 @@ class LeverRate(Effect):
         maneuver = build.config.maneuver
         t_b, level = maneuver.t_brake_s, maneuver.braking_level
         base = command_trajectory(maneuver)  # [S_a, S_b]; only S_b after t_b changes
-        times = [t for t in base.get_segment_times() if t < t_b - 1e-5]
+        # every break before t_b, the end of the throttle's step at t_b - STEP_WIDTH_S too:
+        # without it the throttle faded linearly from the ramp's end to 0 at t_b (session 9)
+        times = [t for t in base.get_segment_times() if t < t_b - 1e-9]
         samples = [base.value(t).ravel() for t in times]
         for t in (t_b, min(t_b + level * full, maneuver.duration_s), maneuver.duration_s):
             if t > times[-1] + 1e-9:

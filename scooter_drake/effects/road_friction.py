@@ -64,7 +64,13 @@ def write_scaled_tyre(source: Path, level: float) -> Path:
 @register
 class RoadFriction(Effect):
     name = "road_friction"
-    acts_before_onset = False  # changes nothing in the settled cruise
+    # It changes the launch: the driven front wheel's slip under the throttle is traction
+    # limited (a level of 0.7 moves its speed 160 x its noise in the acceleration, and the
+    # rear wheel's 90 x; session 9). Declared after the onset it was fitted on the braking
+    # window only, the launch residual it leaves was then taken by a drag area fitted on the
+    # record (docs/results/diagnosis-proofs.md). Fitted on the record through the braking.
+    acts_before_onset = True
+    fitted_through_braking = True
     description = "road friction level: the tyres' peak friction scaled (MF-Tyre LMUX)"
     parameters = (
         EffectParameter(

@@ -226,7 +226,11 @@ class RelaxedTyres(LeafSystem):
 @register
 class TyreRelaxation(Effect):
     name = "tyre_relaxation"
-    acts_before_onset = False  # changes nothing in the settled cruise
+    # It changes the launch (the slip transient under the throttle: 0.25 m moves the front
+    # wheel's speed there 0.6 rad/s, 30 x its noise; tests/test_effects.py), so it is fitted
+    # on the record, through the braking (session 9; before, on the braking window alone).
+    acts_before_onset = True
+    fitted_through_braking = True
     description = "longitudinal tyre relaxation: the road force lags the slip over a rolled length"
     parameters = (
         EffectParameter(
