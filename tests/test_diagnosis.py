@@ -95,9 +95,9 @@ WET = {"road_friction": {"level": 0.7}}
 @pytest.mark.parametrize(
     ("effects", "candidates"),
     [
-        # brake lag on a wet road: both act after the onset. Slow since session 6: it passed in
-        # a local run (40.41 ms + 79.33 ms, 0.6993) and failed in one fresh-clone CI run (road
-        # friction not entering step 2); open in issue 15
+        # brake lag on a wet road: the brake acts after the onset, the friction in the launch
+        # and the braking (fitted through the braking since session 9, it enters first: 0.6997,
+        # then 40.18 + 79.76 ms). Slow: about 5 minutes on 2 cores
         pytest.param({**BRAKE, **WET}, ["aero_drag", "brake_actuation", "road_friction"],
                      id="brake+friction", marks=pytest.mark.slow),
         pytest.param({**DRAG, **BRAKE}, CANDIDATES, id="drag+brake", marks=pytest.mark.slow),
