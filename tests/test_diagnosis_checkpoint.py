@@ -94,10 +94,14 @@ def test_killed_diagnosis_resumes_without_refitting(data, tmp_path):
     assert finished(again.stdout) == result
 
     # A worker killed mid-fit: the pool is started again and the fit made again, each once,
-    # to the same values (the fit is deterministic), none lost.
+    # to the same values, none lost. The same to 1e-9, not bit for bit: a fit on a pool of two
+    # and one in a single worker after the other candidate's came out 1.4e-13 s apart in one
+    # fresh-clone run (session 9; a refit from another start differs by far more than 1e-9)
     killed = _kill_a_worker_of(data, tmp_path / "pool_checkpoint")
     assert killed["killed"] is not None, "no worker process was found to kill"
-    assert killed["result"] == result
+    assert sorted(killed["result"]) == sorted(result)
+    for name, values in result.items():
+        assert killed["result"][name] == pytest.approx(values, rel=1e-9, abs=1e-12), name
 
 
 def _children(pid: int) -> list[int]:
