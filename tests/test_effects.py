@@ -602,8 +602,8 @@ def test_an_effect_declared_after_the_onset_leaves_the_motion_before_it(
     failed this: both change the traction-limited launch; and the lever rate faded the
     throttle from the ramp's end to t_b.)"""
     cls = registry()[name]
-    if cls.name in ("neuromuscular_delay", "gyro_bias"):  # the anatomical rider's signals
-        pytest.skip("acts on the anatomical rider only")
+    if name == "neuromuscular_delay":  # its hook runs only with the anatomical rider
+        pytest.skip("a no-op on the lumped rider this test simulates")
     monkeypatch.setattr(cls, "measure", lambda self, frame, values, config: frame)
     frame = _before_onset({name: _off_neutral(cls)})
     tolerance = {"ax_deck_mps2": 1e-3}  # m/s^2; speeds 1e-4 m/s, rad/s: far below the noise

@@ -56,7 +56,7 @@ ADEQUATE_RATIO = 2.0  # residual RMS within twice its floor: at the floor
 REFUTE_FLOOR_VARIANCES = 1.0  # a candidate may not add more mean-square residual than this
 #: A candidate must remove at least this fraction of the excess mean-square residual (above
 #: the floor) of one (signal, phase) above its floor: a 0.017 % grade was "significant" by
-#: its BIC on a tyre-law truth and removed 4 % of the one cell it moved (session 9)
+#: its BIC on a tyre-law truth and removed 4 % of the excess of the cell it moved most
 MIN_EXPLAINED_FRACTION = 0.25
 MIN_SAMPLES = 40  # (signal, phase) cells with fewer samples over all runs are not judged
 VERDICTS = ("explained", "partly_explained", "nothing_found")
