@@ -1,9 +1,11 @@
-"""Anatomical rider: the old path (S every step) against the new one (S held), side by side.
+"""Anatomical rider: the old path against the new one, side by side.
 
-Issue 17, item 2. In one run, for the old path (``numerics.static_term_period_s = 0``: the rider's
-static term S in Python at every plant step) and the new one (S sampled every ``--period`` and
-held by a Drake ZeroOrderHold, plus its first-order change between samples in C++;
-scooter_drake/rider.py), each restarted from its own saved cruise state (anatomical, default time
+Issue 17, items 1 and 2. In one run, for the old path (``numerics.static_term_period_s = 0``: the
+rider's static term S in Python at every plant step; ``tyre_implementation = "python_spatial"``:
+the Python tyre step with spatial forces) and the new one (S sampled every ``--period`` and held
+by a Drake ZeroOrderHold, plus its first-order change between samples in C++,
+scooter_drake/rider.py; the compiled tyre step through generalized forces,
+systems/tyre_kernel.py), each restarted from its own saved cruise state (anatomical, default time
 step):
 
 * 1 s of heavy braking from the saved cruise, diagram build included, and its stepping alone
@@ -156,10 +158,13 @@ def full_maneuver(configs: dict, repeats: int) -> dict:
 
 
 def compare_paths(period: float, repeats: int, full_repeats: int) -> None:
-    paths = {"old: S every step": 0.0, f"new: S every {period * 1e3:g} ms + slope": period}
+    paths = {
+        "old: S every step, Python tyre": (0.0, "python_spatial"),
+        f"new: S every {period * 1e3:g} ms + slope, compiled tyre": (period, "python"),
+    }
     cases, frames = {}, {}
-    for label, p in paths.items():
-        config = anatomical(p)
+    for label, (p, tyres) in paths.items():
+        config = anatomical(p, tyre_implementation=tyres)
         saved = cruise_state(config)
         cases[label] = (config, saved, contextlib.nullcontext)
         frames[label] = {

@@ -1,18 +1,22 @@
 """Old and new tyre paths side by side: wall time, per-step split and output differences.
 
-The old path is the Python tyre system (``numerics.tyre_implementation = "python"``), the new one
-the same model built from Drake C++ systems (``"symbolic"``, systems/tyre_symbolic.py). In one
-run this prints, for the full default lumped maneuver at 2 ms (``SimulationConfig()``):
+The old path is the Python tyre step applying spatial forces and axle torques
+(``numerics.tyre_implementation = "python_spatial"``, two Python outputs a step); the new one,
+the default, is the same model's step compiled (systems/tyre_kernel.py, Numba) acting through
+one generalized-force output (``"python"``); the third is the model built from Drake C++
+systems (``"symbolic"``, systems/tyre_symbolic.py). In one run this prints, for the full default
+lumped maneuver at 2 ms (``SimulationConfig()``):
 
 * wall time of the simulation (diagram built beforehand) and per plant step, best of N, the
-  two paths run interleaved (the ratio is what compares on a shared machine);
+  paths run interleaved (the ratio is what compares on a shared machine);
 * where a step's time goes: the same diagram with the tyres replaced by constant outputs (the
   plant, driver, powertrain, sensors and loggers alone), and the tyres' share by difference;
 * 1 s of braking restarted from a saved cruise (``simulate.cruise_state`` / ``simulate_from``,
   diagram build included);
-* the largest difference of every output column, absolute and relative to the column's largest
-  magnitude, over the heavy, medium and light maneuvers (schema.BRAKING_LEVELS);
-* optionally (``--profile``) the top of a cProfile of one old-path run.
+* the largest difference of every output column of each new path against the old one,
+  absolute and relative to the column's largest magnitude, over the heavy, medium and light
+  maneuvers (schema.BRAKING_LEVELS);
+* optionally (``--profile``) the top of a cProfile of one run of the default path.
 
 Run pinned to one core on a shared machine:
 
@@ -44,7 +48,8 @@ from scooter_drake.simulate import (
     to_dataframe,
 )
 
-PATHS = ("python", "symbolic")
+PATHS = ("python_spatial", "python", "symbolic")  # the old path first
+OLD = PATHS[0]
 TARGET_WALL_S = 1.0  # issue 17: lumped full maneuver at 2 ms
 
 
@@ -136,9 +141,9 @@ def differences(old, new) -> dict[str, tuple[float, float]]:
 def print_timing(repeats: int) -> dict:
     steps = SimulationConfig().maneuver.duration_s / 0.002
     print(f"full default maneuver (lumped, heavy, 2 ms, {steps:.0f} steps), best of {repeats}")
-    print(f"{'':28s} {'python':>10s} {'symbolic':>10s}")
-    # Interleaved (python, symbolic, floor, python, ...): on a shared machine the load changes
-    # between runs, and the ratio of interleaved bests is what compares.
+    print(f"{'':28s} " + " ".join(f"{path:>15s}" for path in PATHS))
+    # Interleaved (each path, then the floor, then again): on a shared machine the load
+    # changes between runs, and the ratio of interleaved bests is what compares.
     walls, frames = {path: math.inf for path in PATHS}, {}
     floor = math.inf
     for _ in range(repeats):
@@ -148,54 +153,52 @@ def print_timing(repeats: int) -> dict:
             frames.setdefault(path, frame)
         floor = min(floor, time_without_tyres(config_for("symbolic")))
     rows = [
-        ("wall time [s]", {p: walls[p] for p in PATHS}, "{:10.3f}"),
-        ("per step [us]", {p: walls[p] / steps * 1e6 for p in PATHS}, "{:10.1f}"),
-        ("  tyres [us]", {p: (walls[p] - floor) / steps * 1e6 for p in PATHS}, "{:10.1f}"),
-        ("  rest, tyres constant [us]", {p: floor / steps * 1e6 for p in PATHS}, "{:10.1f}"),
+        ("wall time [s]", {p: walls[p] for p in PATHS}, "{:15.3f}"),
+        ("per step [us]", {p: walls[p] / steps * 1e6 for p in PATHS}, "{:15.1f}"),
+        ("  tyres [us]", {p: (walls[p] - floor) / steps * 1e6 for p in PATHS}, "{:15.1f}"),
+        ("  rest, tyres constant [us]", {p: floor / steps * 1e6 for p in PATHS}, "{:15.1f}"),
+        ("wall / old path", {p: walls[p] / walls[OLD] for p in PATHS}, "{:15.3f}"),
+        ("wall / target", {p: walls[p] / TARGET_WALL_S for p in PATHS}, "{:15.2f}"),
     ]
     for label, values, fmt in rows:
         print(f"{label:28s} " + " ".join(fmt.format(values[p]) for p in PATHS))
-    print(
-        f"symbolic / python: wall {walls['symbolic'] / walls['python']:.3f}, tyres' share "
-        f"{(walls['symbolic'] - floor) / (walls['python'] - floor):.3f}"
-    )
-    print(
-        f"target <= {TARGET_WALL_S} s: python {walls['python'] / TARGET_WALL_S:.2f}x, "
-        f"symbolic {walls['symbolic'] / TARGET_WALL_S:.2f}x of the target"
-    )
+    print(f"target: <= {TARGET_WALL_S} s")
     restart = {p: math.inf for p in PATHS}
     for _ in range(repeats):
         for path in PATHS:
             restart[path] = min(restart[path], time_restart(path, 1))
     print(
         f"{'1 s braking from cruise [s]':28s} "
-        + " ".join(f"{restart[p]:10.3f}" for p in PATHS)
+        + " ".join(f"{restart[p]:15.3f}" for p in PATHS)
         + "  (lumped, diagram build included)"
     )
     return frames
 
 
 def print_differences(heavy_frames: dict) -> None:
-    print("\nlargest difference old - new per column: absolute (relative to max |old|)")
-    table = {}
-    for name, level in BRAKING_LEVELS.items():
-        if level == 1.0:
-            old, new = heavy_frames["python"], heavy_frames["symbolic"]
-        else:
-            old = time_maneuver(config_for("python", level))[1]
-            new = time_maneuver(config_for("symbolic", level))[1]
-        table[name] = differences(old, new)
-    levels = list(BRAKING_LEVELS)
-    print(f"{'column':20s} " + " ".join(f"{name:>21s}" for name in levels))
-    worst = 0.0
-    for column in table[levels[0]]:
-        cells = []
-        for name in levels:
-            diff, rel = table[name][column]
-            worst = max(worst, rel)
-            cells.append(f"{diff:9.2e} ({rel:8.2e})")
-        print(f"{column:20s} " + " ".join(f"{c:>21s}" for c in cells))
-    print(f"largest relative difference: {worst:.2e} (criterion 1e-6)")
+    for new_path in PATHS[1:]:
+        print(
+            f"\nlargest difference {OLD} - {new_path} per column: absolute (relative to max |old|)"
+        )
+        table = {}
+        for name, level in BRAKING_LEVELS.items():
+            if level == 1.0:
+                old, new = heavy_frames[OLD], heavy_frames[new_path]
+            else:
+                old = time_maneuver(config_for(OLD, level))[1]
+                new = time_maneuver(config_for(new_path, level))[1]
+            table[name] = differences(old, new)
+        levels = list(BRAKING_LEVELS)
+        print(f"{'column':20s} " + " ".join(f"{name:>21s}" for name in levels))
+        worst = 0.0
+        for column in table[levels[0]]:
+            cells = []
+            for name in levels:
+                diff, rel = table[name][column]
+                worst = max(worst, rel)
+                cells.append(f"{diff:9.2e} ({rel:8.2e})")
+            print(f"{column:20s} " + " ".join(f"{c:>21s}" for c in cells))
+        print(f"{new_path}: largest relative difference {worst:.2e} (criterion 1e-6)")
 
 
 def print_profile() -> None:
@@ -207,14 +210,14 @@ def print_profile() -> None:
     profile.enable()
     run(built, context, config.maneuver.duration_s)
     profile.disable()
-    print("\ncProfile of the old path (top 12 by own time):")
+    print("\ncProfile of the default path (top 12 by own time):")
     pstats.Stats(profile).sort_stats("tottime").print_stats(12)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--profile", action="store_true", help="cProfile one old-path run")
+    parser.add_argument("--profile", action="store_true", help="cProfile one default-path run")
     args = parser.parse_args()
     frames = print_timing(args.repeats)
     print_differences(frames)

@@ -4,7 +4,8 @@
 callbacks so that each call adds its wall time [s] to ``totals`` and 1 to ``counts`` (keyed by a
 label), and restores them on exit. Build the diagram inside the block: its ports bind the
 callbacks when the systems are made. The tyre step runs inside the first output evaluated each
-step, the spatial forces, so that callback carries it.
+step (the spatial forces on the old path, the generalized forces on the compiled one), so that
+callback carries it.
 """
 
 import collections
@@ -16,6 +17,7 @@ from scooter_drake.systems import joint_control, tyre
 TARGETS = (
     (joint_control.RiderJointController, "_calc", "S (rider joint controller, Python)"),
     (tyre.TyreSystem, "_CalcSpatialForces", "tyre system (Python step + forces)"),
+    (tyre.TyreSystem, "_CalcGeneralizedForces", "tyre system (compiled step + forces)"),
 )
 
 

@@ -213,7 +213,10 @@ class NumericsConfig:
     # Drake's discrete contact solver with the anatomical rider (hand loops need one of these):
     # "sap", "similar" or "lagged" (DiscreteContactApproximation).
     contact_approximation: str = "sap"
-    # The tyre system: "python" (systems/tyre.py, a Python LeafSystem) or "symbolic"
+    # The tyre system: "python" (systems/tyre.py, a Python LeafSystem; its road forces and
+    # axle torques reach the plant as one generalized-force vector, one Python output a step),
+    # "python_spatial" (the same system, the old path: spatial forces at the contact points and
+    # the axle torques through the actuation input, two Python outputs a step) or "symbolic"
     # (systems/tyre_symbolic.py, the same model as Drake C++ systems, no Python per step).
     tyre_implementation: str = "python"
     # Anatomical rider's static term S (scooter_drake/systems/joint_control.py): 0 = computed at
@@ -237,10 +240,10 @@ class NumericsConfig:
                 f"numerics contact_approximation = {self.contact_approximation!r}: expected "
                 "sap, similar or lagged"
             )
-        if self.tyre_implementation not in ("python", "symbolic"):
+        if self.tyre_implementation not in ("python", "python_spatial", "symbolic"):
             raise ValueError(
-                f"numerics tyre_implementation = {self.tyre_implementation!r}: expected python "
-                "or symbolic"
+                f"numerics tyre_implementation = {self.tyre_implementation!r}: expected python, "
+                "python_spatial or symbolic"
             )
         self._check_static_term_period()
 

@@ -25,7 +25,9 @@ through ``extra_systems`` hooks, without editing this file.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 from pydrake.math import RigidTransform
@@ -37,7 +39,13 @@ from pydrake.multibody.plant import (
     MultibodyPlant,
 )
 from pydrake.systems.framework import Diagram, DiagramBuilder
-from pydrake.systems.primitives import Adder, LogVectorOutput, MatrixGain, Multiplexer
+from pydrake.systems.primitives import (
+    Adder,
+    ConstantVectorSource,
+    LogVectorOutput,
+    MatrixGain,
+    Multiplexer,
+)
 from pydrake.systems.sensors import Accelerometer
 
 from scooter_drake.config import (
@@ -163,9 +171,9 @@ def _add_models(plant: MultibodyPlant, config: SimulationConfig, systems: dict) 
     _add_road(plant)
     parser = Parser(plant)
     parser.package_map().Add(PACKAGE_NAME, str(model_directory()))
-    (scooter,) = parser.AddModels(str(resolve_model_path(config.model.scooter_sdf)))
+    (scooter,) = _add_model_file(parser, resolve_model_path(config.model.scooter_sdf))
     if config.model.rider == "lumped":
-        (rider,) = parser.AddModels(str(resolve_model_path(config.model.lumped_rider_sdf)))
+        (rider,) = _add_model_file(parser, resolve_model_path(config.model.lumped_rider_sdf))
         deck = plant.GetBodyByName("deck", scooter)
         rider_body = plant.GetBodyByName("rider_body", rider)
         X_DR = RigidTransform(np.asarray(config.model.lumped_rider_com_in_deck_m, dtype=float))
@@ -178,6 +186,22 @@ def _add_models(plant: MultibodyPlant, config: SimulationConfig, systems: dict) 
             )
         )
         systems["rider"] = add_anatomical_rider(plant, parser, config, scooter)
+
+
+def _add_model_file(parser: Parser, path: Path) -> list:
+    """``parser.AddModels(path)``, parsed from the file's text when it refers to no other file:
+    Drake parses a file path about 45 ms slower than the same text (measured, issue 17: a
+    quarter of a tuning evaluation's diagram build), and the text is read once per version."""
+    stat = path.stat()
+    text = _model_text(str(path), stat.st_mtime_ns, stat.st_size)
+    if "<uri" in text or "<include" in text or path.suffix not in (".sdf", ".urdf"):
+        return parser.AddModels(str(path))  # relative references resolve against the file
+    return parser.AddModelsFromString(text, path.suffix[1:])
+
+
+@functools.lru_cache(maxsize=8)
+def _model_text(path: str, mtime_ns: int, size: int) -> str:
+    return Path(path).read_text()
 
 
 def _state_indices(plant: MultibodyPlant) -> StateIndices:
@@ -220,14 +244,18 @@ def _add_commands_and_powertrain(build: BuildContext, indices: StateIndices) -> 
 def _make_tyres(build: BuildContext):
     """The tyre system the config names (numerics.tyre_implementation)."""
     layout = build.layout
-    kind = SymbolicTyres if build.config.numerics.tyre_implementation == "symbolic" else TyreSystem
-    return kind(
+    implementation = build.config.numerics.tyre_implementation
+    kwargs = dict(
         tyre=layout.tyre,
         wheels=layout.wheels,
         deck=layout.deck,
         time_step=build.config.numerics.time_step_s,
         low_speed_mps=layout.low_speed_mps,
     )
+    if implementation == "symbolic":
+        return SymbolicTyres(**kwargs)
+    # python: the compiled step (systems/tyre_kernel.py); python_spatial: the old Python step
+    return TyreSystem(**kwargs, compiled=implementation == "python")
 
 
 def _add_tyres(build: BuildContext) -> None:
@@ -246,11 +274,19 @@ def _add_tyres(build: BuildContext) -> None:
     if actuator_joints != [f"{wheel}_wheel_spin" for wheel in WHEELS]:
         raise RuntimeError(f"unexpected scooter actuators {actuator_joints}")
     systems["tyres"] = tyres  # effects' spatial-force hooks may read the tyre forces
-    if isinstance(tyres, SymbolicTyres):
+    implementation = build.config.numerics.tyre_implementation
+    if implementation == "python_spatial":  # the old path: spatial forces, actuation input
+        forces = [tyres.get_spatial_forces_output_port()]
+        axle_torques = tyres.get_axle_torques_output_port()
+    else:
         forces = []
         systems["generalized_forces"].append(tyres.get_generalized_forces_output_port())
-    else:
-        forces = [tyres.get_spatial_forces_output_port()]
+        if implementation == "symbolic":
+            axle_torques = tyres.get_axle_torques_output_port()
+        else:  # python: the axle torques are in its generalized forces
+            zero = builder.AddSystem(ConstantVectorSource(np.zeros(len(WHEELS))))
+            zero.set_name("scooter_actuation_zero")
+            axle_torques = zero.get_output_port()
     for effect, values in systems["effects"]:
         forces += effect.spatial_forces(build, values)
     if len(forces) == 1:
@@ -261,7 +297,7 @@ def _add_tyres(build: BuildContext) -> None:
         for number, port in enumerate(forces):
             builder.Connect(port, mux.get_input_port(number))
         builder.Connect(mux.get_output_port(), plant.get_applied_spatial_force_input_port())
-    builder.Connect(tyres.get_axle_torques_output_port(), plant.get_actuation_input_port(scooter))
+    builder.Connect(axle_torques, plant.get_actuation_input_port(scooter))
 
 
 def _connect_generalized_forces(builder, plant, systems) -> None:

@@ -180,7 +180,18 @@ def _proximity_xml(parent: ET.Element, contact: ContactParams, compliant_hydro: 
 
 
 def rider_sdf_text(sdf_path, contact: ContactParams) -> str:
-    """rider.sdf with the foot collisions of the chosen contact model and their properties."""
+    """rider.sdf with the foot collisions of the chosen contact model and their properties.
+
+    Kept per version of the file (path, modification time, size) and contact model: every
+    diagram build asks for it, and rewriting the XML took about 50 ms of a tuning evaluation's
+    300 ms (measured with cProfile, issue 17)."""
+    path = pathlib.Path(sdf_path)
+    stat = path.stat()
+    return _rider_sdf_text(str(path.resolve()), stat.st_mtime_ns, stat.st_size, contact)
+
+
+@functools.lru_cache(maxsize=8)
+def _rider_sdf_text(sdf_path: str, mtime_ns: int, size: int, contact: ContactParams) -> str:
     ET.register_namespace("drake", DRAKE_NS)
     text = pathlib.Path(sdf_path).read_text()
     head, body = text.split("<sdf ", 1)

@@ -146,7 +146,7 @@ def _short_config(**numerics):
     return config
 
 
-@pytest.mark.parametrize("tyres", ["python", "symbolic"])
+@pytest.mark.parametrize("tyres", ["python", "python_spatial", "symbolic"])
 def test_locked_wheel_does_not_chatter_at_plant_rate(tyres):
     """Log every plant step through a rear lock: no period-2 limit cycle, the scooter stops.
 

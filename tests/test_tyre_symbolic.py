@@ -35,10 +35,11 @@ LOW_SPEED = 2.3  # about the layout's implicit low-speed regularisation at 2 ms
 
 
 def pair(low_speed=LOW_SPEED, time_step=0.002):
+    """(the Python step, the C++ chain): the chain was built to reproduce the Python solver."""
     kwargs = dict(
         tyre=TYRE, wheels=(FRONT, REAR), deck=DECK, time_step=time_step, low_speed_mps=low_speed
     )
-    systems = (TyreSystem(**kwargs), SymbolicTyres(**kwargs))
+    systems = (TyreSystem(**kwargs, compiled=False), SymbolicTyres(**kwargs))
     return [(system, system.CreateDefaultContext()) for system in systems]
 
 
@@ -225,11 +226,13 @@ def test_a_simulation_with_an_unconverged_step_raises(monkeypatch):
         simulate(config)
 
 
-def test_generalized_forces_are_the_contact_jacobian_transpose():
+@pytest.mark.parametrize("path", ["symbolic", "python"])
+def test_generalized_forces_are_the_contact_jacobian_transpose(path):
     """The closed-form generalized forces equal J^T F of each contact point, with J Drake's
-    translational velocity Jacobian of the tyre body's point at the contact."""
+    translational velocity Jacobian of the tyre body's point at the contact (the Python
+    system's also carry the axle torques, on the wheels' spin joints)."""
     config = SimulationConfig()
-    config.numerics.tyre_implementation = "symbolic"
+    config.numerics.tyre_implementation = path
     built = MakeScooterDiagram(config)
     context = built.diagram.CreateDefaultContext()
     set_initial_state(built, context)
@@ -264,14 +267,17 @@ def test_generalized_forces_are_the_contact_jacobian_transpose():
             plant_context, JacobianWrtVariable.kV, tyre_frame, p_BC, world, world
         )
         expected += J.T @ np.array([forces[i, 0], 0.0, forces[i, 1]])
+        if path == "python":
+            axle = tyres.get_axle_torques_output_port().Eval(tyres_context)[i]
+            expected[joint.velocity_start()] += axle
     np.testing.assert_allclose(tau, expected, rtol=1e-12, atol=1e-9)
 
 
-def compare_runs(config, *, extra_systems=(), rtol=1e-6):
-    """Simulate ``config`` with both tyre paths; every column equal within ``rtol`` of its
+def compare_runs(config, *, extra_systems=(), rtol=1e-6, paths=("python", "symbolic")):
+    """Simulate ``config`` with two tyre paths; every column equal within ``rtol`` of its
     largest magnitude."""
     frames = []
-    for path in ("python", "symbolic"):
+    for path in paths:
         each = dataclasses.replace(
             config, numerics=dataclasses.replace(config.numerics, tyre_implementation=path)
         )
@@ -285,11 +291,14 @@ def compare_runs(config, *, extra_systems=(), rtol=1e-6):
     return old, new
 
 
+@pytest.mark.parametrize("paths", [("python", "symbolic"), ("python_spatial", "python")])
 @pytest.mark.parametrize("level", [1.0, 0.2])
-def test_short_maneuver_equals_python(level):
+def test_short_maneuver_equals_python(level, paths):
+    """The C++ tyres against the Python ones, and the Python tyres' compiled step through the
+    generalized forces (the default) against the old path (spatial forces, Python step)."""
     config = short()
     config.maneuver.braking_level = level
-    old, new = compare_runs(config)
+    old, new = compare_runs(config, paths=paths)
     if level == 1.0:  # the rear wheel locks in heavy braking, on both paths
         assert (new.omega_rear_radps.abs() < 0.05).sum() > 10
 
@@ -302,6 +311,7 @@ def test_effects_and_truth_hooks_act_on_the_symbolic_path():
     config.maneuver.braking_s = 2.0
     config.effects = {"tyre_relaxation": {"sigma_m": 0.1}, "rolling_resistance": {"crr": 0.01}}
     compare_runs(config, extra_systems=(viscous,))
+    compare_runs(config, extra_systems=(viscous,), paths=("python_spatial", "python"))
 
 
 def test_config_refuses_an_unknown_implementation():

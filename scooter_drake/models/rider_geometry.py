@@ -14,6 +14,8 @@ Everything numeric about the rider that comes from the paper lives here, with it
 Conventions are explained in docs/rider-model.md.
 """
 
+import copy
+import functools
 import importlib.resources
 import math
 import pathlib
@@ -434,10 +436,24 @@ class RiderParams:
 
 
 def load_rider_params(path: str | pathlib.Path | None = None) -> RiderParams:
+    """The rider parameters of ``path`` (default: the package's rider_params.yaml), a fresh copy
+    of the file's version (path, modification time, size) read once: every diagram build asks
+    for them, and parsing the YAML took about 45 ms of a tuning evaluation's 300 ms."""
+    path = model_path("rider_params.yaml") if path is None else pathlib.Path(path)
+    try:
+        stat = path.stat()
+    except OSError:
+        from scooter_drake.yaml_io import load_typed
+
+        return load_typed(RiderParams, path)  # raises, naming the file
+    return copy.deepcopy(_load_rider_params(str(path.resolve()), stat.st_mtime_ns, stat.st_size))
+
+
+@functools.lru_cache(maxsize=8)
+def _load_rider_params(path: str, mtime_ns: int, size: int) -> RiderParams:
     from scooter_drake.yaml_io import load_typed
 
-    path = model_path("rider_params.yaml") if path is None else pathlib.Path(path)
-    return load_typed(RiderParams, path)
+    return load_typed(RiderParams, pathlib.Path(path))
 
 
 def reference_posture(params: RiderParams | None = None, lumbar: bool = False) -> dict[str, float]:

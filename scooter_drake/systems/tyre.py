@@ -34,6 +34,7 @@ from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import ExternallyAppliedSpatialForce
 from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
+from scooter_drake.systems import tyre_kernel
 from scooter_drake.systems.magic_formula import MagicFormulaLongitudinal
 
 
@@ -240,9 +241,11 @@ STEP_COLUMNS = (
     "brake_torque_Nm",  # realised brake friction torque about the axle
     "axle_torque_Nm",  # drive + brake torque through the plant's actuation input
     "contact_radius_m",  # hub height over the road, capped at the unloaded radius
+    "hub_x_m",  # hub from the deck origin along world x (the pitch rotates the deck offset)
+    "hub_z_m",  # hub from the deck origin along world z
 )
 TYRE_FORCE_FIELDS = STEP_COLUMNS[:5]
-FX, FZ, SLIP, OMEGA, BRAKE, AXLE, RADIUS = range(len(STEP_COLUMNS))
+FX, FZ, SLIP, OMEGA, BRAKE, AXLE, RADIUS, HUB_X, HUB_Z = range(len(STEP_COLUMNS))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -250,6 +253,8 @@ class HubKinematics:
     """A wheel hub's planar motion from the deck state (exact: the deck moves in x-z only)."""
 
     height_m: float  # hub height over the road
+    offset_x_m: float  # hub from the deck origin along world x
+    offset_z_m: float  # hub from the deck origin along world z
     forward_speed_mps: float  # hub velocity along x
     vertical_speed_mps: float  # hub velocity along z
     pitch_rate_radps: float  # deck pitch rate (the wheel spin is relative to the deck)
@@ -270,6 +275,8 @@ def hub_kinematics(state, deck: DeckIndices, wheel: WheelGeometry, unloaded_radi
     height = state[deck.z] + r_z
     return HubKinematics(
         height_m=height,
+        offset_x_m=r_x,
+        offset_z_m=r_z,
         forward_speed_mps=state[nq + deck.x] + pitch_rate * r_z,
         vertical_speed_mps=state[nq + deck.z] - pitch_rate * r_x,
         pitch_rate_radps=pitch_rate,
@@ -323,6 +330,14 @@ class TyreSystem(LeafSystem):
         contact point, expressed in world (to the plant's applied_spatial_force input).
     axle_torques : realised torque on each wheel joint, drive + brake friction [N m] (to the
         plant's actuation input of the scooter, in wheel order).
+    generalized_forces : the same road forces and axle torques as generalized forces (size nv,
+        to the plant's applied generalized force input): the builder's default, one Python
+        output a step instead of the two above (``numerics.tyre_implementation``). The contact
+        force (fx, 0, fz) acts at the point (r_x, r_z - r) from the deck origin, whose velocity
+        (vx + pitch_rate (r_z - r) - spin_rate r, vz - pitch_rate r_x) is linear in v: deck_x
+        gets fx, deck_z fz, deck_pitch fx (r_z - r) - fz r_x, the spin joint -r fx plus the
+        axle torque (the deck is planar, so this closed form is exact; tests/test_tyre.py
+        checks it against Drake's Jacobian).
     tyre_forces : per wheel, TYRE_FORCE_FIELDS (size 5 n), for logging.
 
     The outputs at the start of a plant step are the forces of that whole step (the step uses the
@@ -338,6 +353,7 @@ class TyreSystem(LeafSystem):
         deck: DeckIndices,
         time_step: float,
         low_speed_mps: float | None = None,
+        compiled: bool = True,
     ):
         super().__init__()
         self.set_name("tyres")
@@ -351,11 +367,14 @@ class TyreSystem(LeafSystem):
             "plant_state", deck.num_positions + deck.num_velocities
         )
         self._command_port = self.DeclareVectorInputPort("wheel_torque_commands", 2 * n)
+        # compiled: the step is tyre_kernel.tyre_step (Numba); else the Python of _CalcStep
+        self._kernel = tyre_kernel.pack(tyre, self._wheels, deck) if compiled else None
+        self._scratch = np.zeros((n, len(STEP_COLUMNS)))
         self._cache = self.DeclareCacheEntry(
             "tyre step",  # per wheel, STEP_COLUMNS
             ValueProducer(
                 allocate=lambda: AbstractValue.Make(np.zeros((n, len(STEP_COLUMNS)))),
-                calc=self._CalcStep,
+                calc=self._CalcStep if self._kernel is None else self._CalcStepCompiled,
             ),
             {self.all_input_ports_ticket()},
         )
@@ -371,6 +390,18 @@ class TyreSystem(LeafSystem):
         self._tyre_forces_port = self.DeclareVectorOutputPort(
             "tyre_forces", len(TYRE_FORCE_FIELDS) * n, self._CalcTyreForces, {self._cache.ticket()}
         )
+        # Compiled, this output runs the step itself (one Python callback a plant step, not
+        # the cache's and the output's); the logged tyre_forces still come from the cache.
+        self._generalized_forces_port = self.DeclareVectorOutputPort(
+            "generalized_forces",
+            deck.num_velocities,
+            self._CalcGeneralizedForces if compiled else self._CalcGeneralizedForcesFromStep,
+            {self.all_input_ports_ticket() if compiled else self._cache.ticket()},
+        )
+        # Written in place every step (no per-step allocation). The deck and wheel joints are
+        # the plant's first, so their velocity indices equal their position indices (as the
+        # state reads of _CalcStep assume).
+        self._tau = np.zeros(deck.num_velocities)
 
     def get_plant_state_input_port(self):
         return self._state_port
@@ -386,6 +417,9 @@ class TyreSystem(LeafSystem):
 
     def get_tyre_forces_output_port(self):
         return self._tyre_forces_port
+
+    def get_generalized_forces_output_port(self):
+        return self._generalized_forces_port
 
     def _CalcStep(self, context, value):
         tyre = self._tyre
@@ -433,6 +467,8 @@ class TyreSystem(LeafSystem):
             row[BRAKE] = step.brake_torque
             row[AXLE] = drive + step.brake_torque
             row[RADIUS] = hub.radius_m
+            row[HUB_X] = hub.offset_x_m
+            row[HUB_Z] = hub.offset_z_m
 
     def _check_finite(self, context, wheel, state, omega_rel, drive, capacity) -> None:
         deck, nq = self._deck, self._deck.num_positions
@@ -463,3 +499,35 @@ class TyreSystem(LeafSystem):
 
     def _CalcTyreForces(self, context, output: BasicVector):
         output.SetFromVector(self._cache.Eval(context)[:, : len(TYRE_FORCE_FIELDS)].ravel())
+
+    def _CalcStepCompiled(self, context, value):
+        self._compiled_step(context, value.get_mutable_value(), self._tau)
+
+    def _compiled_step(self, context, out, tau) -> None:
+        """tyre_kernel.tyre_step into ``out`` (STEP_COLUMNS per wheel) and ``tau``; a bad
+        input or a diverged force raises as the Python step does, naming wheel and values."""
+        k = self._kernel
+        status = tyre_kernel.tyre_step(
+            self._state_port.Eval(context), self._command_port.Eval(context), k["mf"],
+            k["radial"], k["hubs"], k["spins"], k["deck"], self._time_step, self._low_speed,
+            out, tau,
+        )  # fmt: skip
+        if status != tyre_kernel.OK:
+            self._CalcStep(context, AbstractValue.Make(np.zeros_like(out)))  # raises, naming it
+            raise RuntimeError(f"tyre step status {status} at t = {context.get_time():.4f} s")
+
+    def _CalcGeneralizedForces(self, context, output: BasicVector):
+        self._compiled_step(context, self._scratch, self._tau)
+        output.SetFromVector(self._tau)
+
+    def _CalcGeneralizedForcesFromStep(self, context, output: BasicVector):
+        result = self._cache.Eval(context)
+        deck, tau = self._deck, self._tau
+        tau[:] = 0.0
+        for i, wheel in enumerate(self._wheels):
+            fx, fz, radius = result[i, FX], result[i, FZ], result[i, RADIUS]
+            tau[deck.x] += fx
+            tau[deck.z] += fz
+            tau[deck.pitch] += fx * (result[i, HUB_Z] - radius) - fz * result[i, HUB_X]
+            tau[wheel.index_spin] += result[i, AXLE] - radius * fx
+        output.SetFromVector(tau)
