@@ -35,7 +35,7 @@ def campaign(tmp_path_factory, truth, hooks=()):
     return folder
 
 
-def run_diagnosis(tmp_path_factory, truth, **kwargs):
+def run_diagnosis(tmp_path_factory, truth, label="", **kwargs):
     data = campaign(tmp_path_factory, truth)
     out = tmp_path_factory.mktemp("report")
     kwargs.setdefault("candidates", CANDIDATES)
@@ -43,7 +43,8 @@ def run_diagnosis(tmp_path_factory, truth, **kwargs):
         data, out, model=short(), progress=False, workers=2, max_effects=1, **kwargs
     )
     tyre = "other tyre " if "other_tyre" in truth.model.tyre_file else ""
-    proof_line(f"default variation {tyre}{'+'.join(truth.effects) or 'null'}", diagnosis)
+    injected = [e for e in truth.effects if e != "lumbar_compliance" or not label]
+    proof_line(f"default variation {label}{tyre}{'+'.join(injected) or 'null'}", diagnosis)
     return diagnosis
 
 
@@ -121,3 +122,73 @@ def test_null_control_with_scatter_reports_nothing(tmp_path_factory):
     diagnosis = run_diagnosis(tmp_path_factory, short())
     assert diagnosis.chosen == () and diagnosis.verdict == "nothing_found", diagnosis.table
     assert diagnosis.adequate, diagnosis.record_before
+
+
+# The anatomical rider with a compliant, damped lumbar joint as the truth (32 rider DoFs,
+# SAP with the hand loops and sole contact), diagnosed with the base lumped model (one rigid
+# body welded on the deck) on the vehicle's signals: a structurally different rider, as the
+# tyre law above is a structurally different tyre. The compliance is the one the paper's
+# peaks chose (docs/results/paper-peaks.md, 0.0281 rad/(N m)).
+VEHICLE_SIGNALS = ("ax_deck_mps2", "omega_front_radps", "omega_rear_radps")
+LUMBAR = {"lumbar_compliance": {"compliance_rad_per_Nm": 0.0281, "damping_ratio": 0.7}}
+
+
+def lumbar_rider_truth(**effects):
+    truth = short()
+    truth.model.rider = "anatomical"
+    truth.effects = {**LUMBAR, **effects}
+    return truth
+
+
+@pytest.mark.slow
+def test_structurally_different_rider_truth_claims_no_library_effect(tmp_path_factory):
+    """The compliant-lumbar anatomical rider as the truth, nothing injected: the lumped model
+    misses the rider's own motion, and no library effect may be named for it."""
+    diagnosis = run_diagnosis(
+        tmp_path_factory, lumbar_rider_truth(), signals=VEHICLE_SIGNALS, label="lumbar rider "
+    )
+    assert diagnosis.chosen == () and diagnosis.verdict == "nothing_found", diagnosis.table
+
+
+LUMBAR_BRAKE_OPEN = pytest.mark.xfail(
+    strict=True,
+    reason="issue 15, open (session 10): under the compliant-lumbar rider a brake lag of "
+    "40 + 80 ms is fitted as 9.7 + 98 ms (fit error -96 %, delta BIC -32 on the braking "
+    "window), and road friction 0.965 (-2.2 %, delta BIC -81 on the record through the "
+    "braking, many more samples) ranks above it: the ranking compares delta BIC of fits on "
+    "different samples; 'partly explained by road_friction', 29.6 -> 29.4 x the floor; "
+    "docs/results/diagnosis-proofs.md",
+)
+
+
+LUMBAR_DRAG_OPEN = pytest.mark.xfail(
+    strict=True,
+    reason="issue 15, open (session 10): under the compliant-lumbar rider the drag area is "
+    "fitted right (0.6256 m^2, +4 %, significant and held out) but rejected 'of another "
+    "form': the braking law of the residual force is 1 + brake + slip_front*Fz_front (the "
+    "rider's own motion), and the law of drag's form (1 + v^2) fits it worse by delta BIC "
+    "308; tried: the form tested on the law in the acceleration (it read a viscous force as "
+    "v^2 there) and drag's term added beside the braking law (gained less than 10): "
+    "docs/results/diagnosis-proofs.md",
+)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "name",
+    [
+        pytest.param("drag", marks=LUMBAR_DRAG_OPEN),
+        pytest.param("brake", marks=LUMBAR_BRAKE_OPEN),
+    ],
+)
+def test_library_effect_found_under_a_structurally_different_rider_truth(tmp_path_factory, name):
+    """The same rider truth with a library effect injected: found, sized within 20 %."""
+    truth = lumbar_rider_truth(**LIBRARY_CASES[name])
+    diagnosis = run_diagnosis(
+        tmp_path_factory, truth, signals=VEHICLE_SIGNALS, label="lumbar rider "
+    )
+    (effect,) = LIBRARY_CASES[name]
+    assert diagnosis.chosen == (effect,), diagnosis.table
+    for parameter, injected in LIBRARY_CASES[name][effect].items():
+        fitted = diagnosis.augmented.effects[effect][parameter]
+        assert fitted == pytest.approx(injected, rel=0.20), (parameter, fitted)
