@@ -6,7 +6,8 @@ of the step, safeguarded Newton in a bracket, a wheel the brake can hold kept ex
 the radial spring and the analytic hub kinematics of ``TyreSystem``, and the contact force and
 axle torque mapped to generalized forces in closed form. Written once, in the subset of Python
 that Numba compiles (scalars, loops, preallocated arrays, no objects), so one call serves both
-wheels of a plant step in about a microsecond instead of about 20 in Python.
+wheels of a plant step in about 3 us (Numba's dispatch of its arguments included) instead of
+19-26 us in Python.
 
 Why Numba: Drake's pip wheel cannot compile a custom C++ system, and a tyre built from Drake's
 own symbolic C++ systems ran no faster than Python (docs/results/benchmarks.md); what a step
