@@ -10,7 +10,9 @@ Meshcat page. WebGL: with ``--disable-gpu`` Chromium falls back to its software 
 
 from __future__ import annotations
 
+import os
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -33,8 +35,28 @@ SHORT_MANEUVER = textwrap.dedent(
 
 
 def screenshot(html: Path, png: Path) -> np.ndarray:
-    """Render ``html`` in headless Chromium (800 x 600) and return the RGB image as uint8."""
-    with tempfile.TemporaryDirectory() as profile:
+    """Render ``html`` in headless Chromium (800 x 600) and return the RGB image as uint8.
+
+    A Chromium that hangs (seen once in a fresh-clone CI run: no output after 120 s, and its
+    profile still being written when the test removed it) is killed with its child processes
+    and started once more with a fresh profile; a second hang fails the test."""
+    for _ in range(2):
+        result = _render(html, png)
+        if result is not None:
+            break
+    assert result is not None, "chromium hung twice (120 s each)"
+    assert result.returncode == 0 and png.is_file(), (
+        f"chromium failed ({result.returncode}): {result.stderr[-2000:]}"
+    )
+    from PIL import Image
+
+    with Image.open(png) as image:
+        return np.asarray(image.convert("RGB"), dtype=np.uint8)
+
+
+def _render(html: Path, png: Path):
+    """One headless Chromium run (its CompletedProcess), or None when it hung."""
+    with tempfile.TemporaryDirectory(ignore_cleanup_errors=True) as profile:
         command = [
             CHROMIUM,
             "--headless",
@@ -51,14 +73,17 @@ def screenshot(html: Path, png: Path) -> np.ndarray:
             "--virtual-time-budget=8000",
             html.resolve().as_uri(),
         ]
-        result = subprocess.run(command, capture_output=True, text=True, timeout=120)
-    assert result.returncode == 0 and png.is_file(), (
-        f"chromium failed ({result.returncode}): {result.stderr[-2000:]}"
-    )
-    from PIL import Image
-
-    with Image.open(png) as image:
-        return np.asarray(image.convert("RGB"), dtype=np.uint8)
+        process = subprocess.Popen(
+            command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+            start_new_session=True,
+        )  # fmt: skip
+        try:
+            stdout, stderr = process.communicate(timeout=120)
+        except subprocess.TimeoutExpired:
+            os.killpg(process.pid, signal.SIGKILL)
+            process.communicate()
+            return None
+    return subprocess.CompletedProcess(command, process.returncode, stdout, stderr)
 
 
 @pytest.fixture(scope="module")
