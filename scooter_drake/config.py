@@ -225,6 +225,14 @@ class NumericsConfig:
     # ZeroOrderHold with its posture slope in between. 0.1 s moves the paper's peaks by at most
     # 0.03 % and no Eq. 4-9 total (experiments/static_term_rate.py, docs/results/benchmarks.md).
     static_term_period_s: float = 0.1
+    # Work shared between the runs of a study, each proven equal to a fresh run to the last bit
+    # (issue 17): a tuning of rider gains simulates every evaluation on one built diagram per
+    # braking case, given the new gains (diagram.with_rider_gains, tests/test_diagram_reuse.py);
+    # the diagnosis' second run of a record (its motor cut-off rematched to the run's cruise
+    # speed) restarts from the first run's last checkpoint before the two part
+    # (simulate.CheckpointedRun, tests/test_simulate.py). False: each run from scratch (the
+    # old path).
+    reuse_between_runs: bool = True
 
     def __post_init__(self):
         for name in ("time_step_s", "log_period_s", "divergence_check_s"):

@@ -7,16 +7,17 @@ Diagram (data flows left to right; every box but the plant and sensors is a Leaf
     plant state --front wheel speed---------+--> powertrain (SymbolicVectorSystem)
                                                    | per wheel [drive torque, brake capacity]
     plant state ---------------------------------> tyres (LeafSystem, both wheels)
-    plant <--applied_spatial_force-- tyres.spatial_forces (Fx, Fz at each contact point)
-    plant <--actuation (scooter)---- tyres.axle_torques (drive + brake friction, realised)
+    plant <--applied_generalized_force-- tyres.generalized_forces (road forces, axle torques)
     plant --body kinematics--> deck accelerometer (Drake Accelerometer, specific force)
     loggers: commands, plant state, tyre forces, accelerometer (at the sensor rate)
 
-Only the tyres run Python during a step; every other block is a Drake C++ system. With
-``numerics.tyre_implementation = "symbolic"`` the tyres are Drake C++ systems too
-(``systems/tyre_symbolic.py``): they act through the plant's applied generalized force input
-instead of the spatial forces. Everything that adds generalized forces appends its output port
-to ``systems["generalized_forces"]`` (hooks too); the builder sums them into that input.
+Only the tyres run Python during a step (one output a step, the step itself compiled,
+``systems/tyre_kernel.py``); every other block is a Drake C++ system. With
+``numerics.tyre_implementation = "python_spatial"`` (the old path) the tyres apply spatial
+forces at the contact points and the axle torques through the scooter's actuation input; with
+``"symbolic"`` they are Drake C++ systems (``systems/tyre_symbolic.py``). Everything that adds
+generalized forces appends its output port to ``systems["generalized_forces"]`` (hooks too);
+the builder sums them into that input.
 
 Extra components (the diagnosis' candidate effects, the test rig's truth effects) are added
 through ``extra_systems`` hooks, without editing this file.
@@ -57,7 +58,7 @@ from scooter_drake.config import (
 from scooter_drake.effects import active_effects
 from scooter_drake.effects.base import BuildContext
 from scooter_drake.layout import WHEELS, PlantLayout
-from scooter_drake.rider import add_anatomical_rider, add_rider_systems
+from scooter_drake.rider import add_anatomical_rider, add_rider_systems, set_rider_gains
 from scooter_drake.systems.driver import MakeDriverProfile
 from scooter_drake.systems.magic_formula import MagicFormulaLongitudinal
 from scooter_drake.systems.powertrain import MakePowertrain
@@ -115,9 +116,7 @@ def MakeScooterDiagram(
     Physical effects named in ``config.effects`` (see :mod:`scooter_drake.effects`) act through
     their hooks: config transform, command filter, extra spatial forces, rider torques.
     """
-    effects = active_effects(config)
-    for effect, values in effects:
-        config = effect.configure(config, values)
+    config, effects = configured(config)
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=config.numerics.time_step_s)
     plant.set_name("plant")
@@ -145,6 +144,48 @@ def MakeScooterDiagram(
     diagram = builder.Build()
     diagram.set_name("scooter_drake")
     return ScooterDiagram(diagram, plant, indices, loggers, layout.tyre, config, systems, layout)
+
+
+def configured(config: SimulationConfig) -> tuple[SimulationConfig, list]:
+    """``config`` as the builder uses it (each active effect's config transform applied), and
+    the active effects."""
+    effects = active_effects(config)
+    for effect, values in effects:
+        config = effect.configure(config, values)
+    return config, effects
+
+
+# Config paths that reach the built diagram only as the rider's PD gains (rider.joint_gains): a
+# model that differs from a built one only here can reuse it (with_rider_gains).
+RIDER_GAIN_PATHS = (
+    "model.rider_gains",
+    "model.rider_extra_stiffness_Nm_per_rad",
+    "model.rider_arm_extra_stiffness_Nm_per_rad",
+    "model.rider_extra_stiffness_by_joint_Nm_per_rad",
+    "model.rider_extra_damping_s",
+    "model.rider_extra_damping_by_joint_s",
+)
+
+
+def is_rider_gain_path(path: str) -> bool:
+    """Whether the config path ``path`` (dotted) is one of :data:`RIDER_GAIN_PATHS` or in one."""
+    return any(path == p or path.startswith(p + ".") for p in RIDER_GAIN_PATHS)
+
+
+def with_rider_gains(built: ScooterDiagram, config: SimulationConfig) -> ScooterDiagram | None:
+    """``built`` given the rider's PD gains of ``config``, which must differ from the config
+    ``built`` was made of only at :data:`RIDER_GAIN_PATHS` (the caller knows: a tuning of the
+    gains). A tuning evaluation then needs no new diagram (the build is about a fifth of an
+    evaluation); a context created afterwards simulates exactly as a diagram built from
+    ``config``. None, changing nothing, where the diagram cannot take the gains: the lumped
+    rider, an explicit PD, an effect that reads the gains into a system of its own, zero gains.
+    """
+    config, effects = configured(config)
+    if config.model.rider != "anatomical" or any(e.reads_rider_gains for e, _ in effects):
+        return None
+    if not set_rider_gains(built.plant, built.systems["rider"], config):
+        return None
+    return dataclasses.replace(built, config=config)
 
 
 def _add_visualizer(builder, scene_graph, meshcat, systems) -> None:

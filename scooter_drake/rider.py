@@ -86,6 +86,9 @@ class RiderInfo:
     hand_points: dict  # side -> list of (p_hand (in hand frame), p_bar (in upper_column frame))
     pd_mode: str  # "implicit" (SAP PD actuators) or "explicit" (PD in the controller)
     extra_stiffness: dict  # joint name -> extra kp added to the Table 6 / default kp [N m/rad]
+    default_gains: (
+        dict  # joint name -> (kp, kd) of the rider parameters (config.model.rider_params)
+    )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -278,26 +281,11 @@ def add_anatomical_rider(plant: MultibodyPlant, parser, config, scooter) -> Ride
     params = rg.load_rider_params(resolve_model_path(config.model.rider_params))
     q0 = rg.reference_posture(params, lumbar=plant.HasJointNamed("lumbar_flexion", rider))
     _check_dofs_exist(config, q0, sdf_path)
-    extra = extra_stiffness(config, q0)
-    gains = {}
-    for name in q0:
-        g = params.gains[name]
-        kp, kd = g.kp, g.kd
-        dof = name.removeprefix("right_").removeprefix("left_")
-        if dof in config.model.rider_gains:  # Table 6 DoFs: the config's (tunable) gains
-            kp, kd = config.model.rider_gains[dof]
-        k_extra = extra.get(name, 0.0)
-        damping_s = config.model.rider_extra_damping_by_joint_s.get(
-            dof, config.model.rider_extra_damping_s
-        )
-        gains[name] = (kp + k_extra, kd + k_extra * damping_s)
+    defaults = {name: (params.gains[name].kp, params.gains[name].kd) for name in q0}
+    gains, extra = joint_gains(config, q0, defaults)
     pd_mode = config.model.rider_pd
     if pd_mode == "implicit":
-        # (GetJointActuatorIndices(instance) is empty before Finalize: scan all actuators)
-        for i in range(plant.num_actuators()):
-            actuator = plant.get_mutable_joint_actuator(JointActuatorIndex(i))
-            if actuator.model_instance() != rider:
-                continue
+        for actuator in _rider_actuators(plant, rider):
             kp, kd = gains[actuator.joint().name()]
             actuator.set_controller_gains(PdControllerGains(p=kp, d=kd))
 
@@ -305,6 +293,7 @@ def add_anatomical_rider(plant: MultibodyPlant, parser, config, scooter) -> Ride
         instance=rider,
         q0=q0,
         gains=gains,
+        default_gains=defaults,
         X_DS=X_DS,
         X_ST=kin["X_ST"],
         static_sink_m=sink,
@@ -330,6 +319,56 @@ def _check_dofs_exist(config, q0, sdf_path) -> None:
                     f"model {field}.{dof} = {mapping[dof]!r}: the rider model {sdf_path} has no "
                     f"joint {dof!r} (lumbar_flexion exists only in rider_lumbar.sdf)"
                 )
+
+
+def joint_gains(config, q0: dict, defaults: dict) -> tuple[dict, dict]:
+    """PD gains of every rider joint, ``{name: (kp [N m/rad], kd [N m s/rad])}``, and the extra
+    posture stiffness in them (:func:`extra_stiffness`): the config's Table 6 gains
+    (``model.rider_gains``, side-less DoF names) where given, else ``defaults``."""
+    extra = extra_stiffness(config, q0)
+    gains = {}
+    for name in q0:
+        kp, kd = defaults[name]
+        dof = name.removeprefix("right_").removeprefix("left_")
+        if dof in config.model.rider_gains:  # Table 6 DoFs: the config's (tunable) gains
+            kp, kd = config.model.rider_gains[dof]
+        k_extra = extra.get(name, 0.0)
+        damping_s = config.model.rider_extra_damping_by_joint_s.get(
+            dof, config.model.rider_extra_damping_s
+        )
+        gains[name] = (kp + k_extra, kd + k_extra * damping_s)
+    return gains, extra
+
+
+def set_rider_gains(plant: MultibodyPlant, info: RiderInfo, config) -> bool:
+    """Give the implicit PD actuators of a built rider the gains of ``config`` (which must differ
+    from the config the rider was built with in its gains only), so that a tuning evaluation
+    needs no new diagram. Drake reads the actuators' gains when it creates a context (measured:
+    a context made after the change simulates exactly as a diagram built with the new gains,
+    ``tests/test_diagram_reuse.py``). Returns False, changing nothing, where the built diagram
+    cannot take them: an explicit PD (the gains are in the controller system) or a joint whose
+    controller the new gains would add or remove (zero gains)."""
+    if info.pd_mode != "implicit":
+        return False
+    gains, extra = joint_gains(config, info.q0, info.default_gains)
+    actuators = _rider_actuators(plant, info.instance)
+    if not all(a.has_controller() and max(gains[a.joint().name()]) > 0 for a in actuators):
+        return False
+    for actuator in actuators:
+        kp, kd = gains[actuator.joint().name()]
+        actuator.set_controller_gains(PdControllerGains(p=kp, d=kd))
+    info.gains, info.extra_stiffness = gains, extra
+    return True
+
+
+def _rider_actuators(plant: MultibodyPlant, rider) -> list:
+    """The rider's joint actuators (mutable; GetJointActuatorIndices(instance) is empty before
+    Finalize, so every actuator is scanned)."""
+    actuators = (
+        plant.get_mutable_joint_actuator(JointActuatorIndex(i))
+        for i in range(plant.num_actuators())
+    )
+    return [a for a in actuators if a.model_instance() == rider]
 
 
 def extra_stiffness(config, q0) -> dict:

@@ -92,8 +92,16 @@ def _check_state(built: ScooterDiagram, context) -> None:
             )
 
 
-def run(built: ScooterDiagram, context, end_time_s: float, *, realtime_rate: float = 0.0) -> None:
-    """Advance ``context`` to ``end_time_s`` in chunks, checking for divergence after each.
+def run(
+    built: ScooterDiagram,
+    context,
+    end_time_s: float,
+    *,
+    realtime_rate: float = 0.0,
+    on_chunk=None,
+) -> None:
+    """Advance ``context`` to ``end_time_s`` in chunks, checking for divergence after each
+    (and calling ``on_chunk(context)`` then, when given).
 
     With a Meshcat visualizer in the diagram the run is recorded, so that it can be replayed in
     the browser or saved as HTML (``meshcat.StaticHtml()``).
@@ -116,13 +124,16 @@ def run(built: ScooterDiagram, context, end_time_s: float, *, realtime_rate: flo
                 f"simulation failed near t = {context.get_time():.3f} s: {err}"
             ) from err
         _check_state(built, context)
+        if on_chunk is not None:
+            on_chunk(context)
     if visualizer is not None:
         visualizer.StopRecording()
         visualizer.PublishRecording()
 
 
-def to_dataframe(built: ScooterDiagram, context) -> pd.DataFrame:
-    """Collect the loggers of ``built`` into the documented SI-column DataFrame."""
+def to_dataframe(built: ScooterDiagram, context, *, measure: bool = True) -> pd.DataFrame:
+    """Collect the loggers of ``built`` into the documented SI-column DataFrame (``measure``:
+    with the effects' sensor hooks applied, :func:`measured`)."""
 
     def log(name):
         return built.loggers[name].FindLog(context)
@@ -159,6 +170,11 @@ def to_dataframe(built: ScooterDiagram, context) -> pd.DataFrame:
     frame = pd.DataFrame(
         {name: np.asarray(values[:n], dtype=float) for name, values in columns.items()}
     )
+    return measured(frame, built) if measure else frame
+
+
+def measured(frame: pd.DataFrame, built: ScooterDiagram) -> pd.DataFrame:
+    """``frame`` (the loggers' values) as the sensors of ``built``'s effects report it."""
     for effect, values in built.systems.get("effects", ()):
         frame = effect.measure(frame, values, built.config)
     frame.attrs["t_brake_s"] = built.config.maneuver.t_brake_s
@@ -183,7 +199,11 @@ def simulate(
     context = built.diagram.CreateDefaultContext()
     set_initial_state(built, context)
     run(built, context, config.maneuver.duration_s, realtime_rate=realtime_rate)
-    frame = to_dataframe(built, context)
+    return _checked_end(to_dataframe(built, context), config)
+
+
+def _checked_end(frame: pd.DataFrame, config: SimulationConfig) -> pd.DataFrame:
+    """``frame``, if its log reaches the end of the maneuver (else the run diverged)."""
     if not math.isclose(
         frame["time_s"].iloc[-1],
         config.maneuver.duration_s,
@@ -193,6 +213,61 @@ def simulate(
             f"log ends at {frame['time_s'].iloc[-1]} s, expected {config.maneuver.duration_s} s"
         )
     return frame
+
+
+@dataclasses.dataclass
+class CheckpointedRun:
+    """A run from rest whose state was saved at every divergence check
+    (``numerics.divergence_check_s``), so that the run of a config that differs from it only
+    in what acts after some time restarts there (:meth:`rerun`) instead of from rest."""
+
+    frame: pd.DataFrame  # as simulate() returns it
+    raw: pd.DataFrame  # the loggers' values, before the effects' sensor hooks
+    checkpoints: list  # (time [s], discrete state groups) at every divergence check
+
+    def rerun(self, config: SimulationConfig, same_until_s: float) -> pd.DataFrame:
+        """The frame of ``config``, a config whose run equals this one up to ``same_until_s``
+        [s] (the caller knows: e.g. another motor cut-off, before the speed reaches either
+        fade), simulated from the last checkpoint before then, this run's samples before it
+        kept: the same frame as ``simulate(config)`` (``tests/test_simulate.py``)."""
+        earlier = [c for c in self.checkpoints if c[0] < same_until_s]
+        if not earlier:
+            return simulate(config)
+        time_s, groups = earlier[-1]
+        built = MakeScooterDiagram(config)
+        context = built.diagram.CreateDefaultContext()
+        context.SetTime(time_s)
+        for i, values in enumerate(groups):
+            context.get_mutable_discrete_state(i).SetFromVector(values)
+        run(built, context, config.maneuver.duration_s)
+        after = to_dataframe(built, context, measure=False)
+        # The sample at the restart is this run's: a restarted discrete plant reports another
+        # acceleration there (that of the step it is about to take, not of the one that ended
+        # there; measured), while its state, hence every later sample, is the same.
+        before = self.raw[self.raw["time_s"] <= time_s + 1e-9]
+        after = after[after["time_s"] > time_s + 1e-9]
+        frame = pd.concat([before, after], ignore_index=True)
+        return _checked_end(measured(frame, built), config)
+
+
+def simulate_checkpointed(config: SimulationConfig) -> CheckpointedRun:
+    """:func:`simulate` (no visualizer, no hooks), keeping the states for a :meth:`rerun`."""
+    built = MakeScooterDiagram(config)
+    context = built.diagram.CreateDefaultContext()
+    set_initial_state(built, context)
+    checkpoints = []
+
+    def keep(context) -> None:
+        groups = [
+            np.array(context.get_discrete_state(i).value(), copy=True)
+            for i in range(context.num_discrete_state_groups())
+        ]
+        checkpoints.append((context.get_time(), groups))
+
+    run(built, context, config.maneuver.duration_s, on_chunk=keep)
+    raw = to_dataframe(built, context, measure=False)
+    frame = _checked_end(measured(raw.copy(), built), config)
+    return CheckpointedRun(frame, raw, checkpoints)
 
 
 @dataclasses.dataclass
@@ -275,8 +350,12 @@ def simulate_from(
     extra_systems=(),
     meshcat=None,
     strict: bool = True,
+    built: ScooterDiagram | None = None,
 ) -> pd.DataFrame:
     """Continue from ``saved`` to ``end_time_s`` (default: end of the maneuver).
+
+    ``built``: a diagram of ``config`` to simulate on instead of building one (a new context is
+    created on it; e.g. ``diagram.with_rider_gains`` in a tuning).
 
     ``config`` may differ from the one the state was made with only in what acts after the
     snapshot (braking level, braking duration); otherwise the restart would silently mix two
@@ -288,7 +367,8 @@ def simulate_from(
             "saved state was made with a different pre-braking configuration: recompute it "
             "with cruise_state(config)"
         )
-    built = MakeScooterDiagram(config, meshcat=meshcat, extra_systems=tuple(extra_systems))
+    if built is None:
+        built = MakeScooterDiagram(config, meshcat=meshcat, extra_systems=tuple(extra_systems))
     context = built.diagram.CreateDefaultContext()
     context.SetTime(saved.time_s)
     same_layout = len(saved.discrete_state) == context.num_discrete_state_groups() and all(

@@ -1,5 +1,6 @@
 """Closed-loop runs of the scooter with the lumped rider: physical checks of whole maneuvers."""
 
+import copy
 import dataclasses
 import math
 import os
@@ -328,3 +329,45 @@ def test_restart_into_a_delay_line_of_another_length():
         return frame.time_s[(frame.omega_rear_radps.diff() < strong) & (frame.time_s > t_b)].iloc[0]
 
     assert onset(restarted) - onset(base) == pytest.approx(0.1, abs=0.01)
+
+
+@pytest.mark.parametrize("effects", [{}, {"time_offset": {"offset_s": 0.02}}])
+def test_a_rerun_from_a_checkpoint_is_the_run_of_the_other_cut_off(effects):
+    """The diagnosis simulates a record twice, the second time with the motor cut-off rescaled
+    to the run's cruise speed. Below both fade speeds the cut-off does not act
+    (systems/powertrain.py), so the second run restarts from the first one's last checkpoint
+    before the driven wheel reaches the lower fade speed: it must equal a run from rest to the
+    last bit, the sensor hooks (a time offset shifts samples across the restart) included."""
+    from scooter_drake.diagnosis.verdict import same_drive_until
+    from scooter_drake.simulate import simulate_checkpointed
+
+    first_config = _short_config()
+    first_config.effects = effects
+    second_config = copy.deepcopy(first_config)
+    second_config.powertrain.cutoff_speed_kmh *= 0.97
+    first = simulate_checkpointed(first_config)
+    pd.testing.assert_frame_equal(first.frame, simulate(first_config), check_exact=True)
+    same_until = same_drive_until(first.raw, first_config, second_config)
+    t_throttle = first_config.maneuver.standstill_s
+    assert t_throttle + 1.0 < same_until < first_config.maneuver.t_brake_s  # a restart mid-run
+    expected = simulate(second_config)
+    rerun = first.rerun(second_config, same_until)
+    pd.testing.assert_frame_equal(rerun, expected, check_exact=True)
+    # The check can fail: the cut-off changes the run, and a restart after the runs part is wrong.
+    assert np.max(np.abs(first.frame.speed_mps - expected.speed_mps)) > 0.05
+    late = first.rerun(second_config, first_config.maneuver.t_brake_s)
+    assert np.max(np.abs(late.speed_mps - expected.speed_mps)) > 0.05
+
+
+def test_same_drive_until_is_the_first_sample_at_the_lower_fade_speed():
+    from scooter_drake.diagnosis.verdict import same_drive_until
+
+    first, second = SimulationConfig(), SimulationConfig()
+    second.powertrain.cutoff_speed_kmh = 20.0
+    # 20 km/h, fade 1.5 km/h: the fade starts at 18.5 km/h = 5.139 m/s
+    fade = 18.5 / 3.6 / second.powertrain.speedometer_radius_m
+    raw = pd.DataFrame({"time_s": [0.0, 0.005, 0.010, 0.015], "omega_front_radps": [0, 1, 2, 3]})
+    raw["omega_front_radps"] = [0.0, fade * (1 - 1e-6), fade * (1 + 1e-6), fade + 1.0]
+    assert same_drive_until(raw, first, second) == pytest.approx(0.010 - 0.005)
+    raw["omega_front_radps"] = 0.5 * fade
+    assert same_drive_until(raw, first, second) == np.inf

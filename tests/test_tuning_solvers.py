@@ -97,6 +97,31 @@ def test_ga_ps_with_a_process_pool_equals_serial():
     cols = [*SPHERE_PARAMS.names, "cost"]
     np.testing.assert_array_equal(serial.history[cols].to_numpy(), pooled.history[cols].to_numpy())
     assert pooled.history.loc[~pooled.history["cached"], "worker"].nunique() == 2
+    # The pool computed both directions along each coordinate at once (ps_speculative): the
+    # same points were asked for (above), plus the -delta steps never asked for, because the
+    # +delta step improved. Serially nothing is computed ahead.
+    assert serial.details["ps_speculative_evaluations"] == 0
+    assert serial.n_objective_calls + serial.n_cached == serial.n_evaluations
+    speculative = pooled.details["ps_speculative_evaluations"]
+    assert speculative > 0
+    assert pooled.n_objective_calls + pooled.n_cached == pooled.n_evaluations + speculative
+
+
+def test_the_pattern_search_without_look_ahead_asks_for_the_same_points():
+    problem = TuningProblem(SPHERE_PARAMS, sphere)
+    opts = dict(SMALL_GA, max_generations=2, ps_max_iterations=4)
+    with make_executor(2) as ex:
+        ahead = solve(problem, "ga-ps", seed=2, executor=ex, progress=False, options=opts)
+        plain = solve(
+            problem, "ga-ps", seed=2, executor=ex, progress=False,
+            options=dict(opts, ps_speculative=False),
+        )  # fmt: skip
+    cols = [*SPHERE_PARAMS.names, "cost", "stage"]
+    assert ahead.history[cols].equals(plain.history[cols])
+    assert plain.details["ps_speculative_evaluations"] == 0
+    assert plain.n_objective_calls + plain.n_cached == plain.n_evaluations
+    # a point computed ahead is the solver's own evaluation when it asks for it, not a cached one
+    assert ahead.history["cached"].equals(plain.history["cached"])
 
 
 def test_ga_stops_at_the_cost_limit():

@@ -134,20 +134,47 @@ def simulate_records(
 def _record_frame(job):
     """The whole-record frame of one (config, run, cut-off factor or None, until onset), or
     None."""
-    from scooter_drake.simulate import SimulationDivergedError, simulate
+    from scooter_drake.simulate import SimulationDivergedError, simulate, simulate_checkpointed
 
     config, run, factor, until_onset = job
     removed = config.maneuver.standstill_s - min(config.maneuver.standstill_s, RECORD_STANDSTILL_S)
+    t_b = float(run.t_brake_s)
     try:
-        frame = simulate(record_config(config, run, factor, until_onset))
-        frame[TIME] += removed
-        if factor is not None:
-            factor *= speed_ratio(frame, float(run.t_brake_s), run)
+        first_config = record_config(config, run, factor, until_onset)
+        if factor is None:
+            frame = simulate(first_config)
+        elif not config.numerics.reuse_between_runs:  # the old path: both runs from rest
+            frame = simulate(first_config)
+            factor *= speed_ratio(frame.assign(**{TIME: frame[TIME] + removed}), t_b, run)
             frame = simulate(record_config(config, run, factor, until_onset))
-            frame[TIME] += removed
+        else:
+            first = simulate_checkpointed(first_config)
+            shifted = first.frame.assign(**{TIME: first.frame[TIME] + removed})
+            factor *= speed_ratio(shifted, t_b, run)
+            second_config = record_config(config, run, factor, until_onset)
+            # the two runs differ in the motor cut-off only: the same until the speed nears it
+            frame = first.rerun(
+                second_config, same_drive_until(first.raw, first_config, second_config)
+            )
+        frame[TIME] += removed
     except SimulationDivergedError:
         return None
     return frame
+
+
+def same_drive_until(raw: pd.DataFrame, first: SimulationConfig, second: SimulationConfig) -> float:
+    """The time [s] up to which the run ``raw`` of ``first`` is also that of ``second``, a config
+    that differs from it in the motor cut-off speed only: the cut-off acts only above the speed
+    where its torque fade starts (``systems/powertrain.py``), so the runs part when the driven
+    front wheel first reaches the lower of the two fade speeds (one log period earlier, as the
+    state is logged at the log rate; never, if it does not)."""
+    threshold = min(
+        first.powertrain.fade_wheel_speed_radps, second.powertrain.fade_wheel_speed_radps
+    )
+    above = np.flatnonzero(raw["omega_front_radps"].to_numpy() >= threshold)
+    if not len(above):
+        return math.inf
+    return float(raw[TIME].iloc[above[0]]) - first.numerics.log_period_s
 
 
 def speed_wheel(data: pd.DataFrame) -> str | None:

@@ -94,6 +94,9 @@ class Effect:
     # False for effects the diagnosis offers only when named (``candidates``): rider-model
     # changes whose every evaluation re-settles its own cruise (see lumbar_compliance).
     offered_by_default: ClassVar[bool] = True
+    # True for an effect that builds the rider's PD gains into a system of its own (the delayed
+    # reflex): a built diagram then cannot take new gains (diagram.with_rider_gains).
+    reads_rider_gains: ClassVar[bool] = False
 
     def configure(self, config, values: dict):
         return config

@@ -110,6 +110,7 @@ def add_delayed_reflex(builder, plant, rider_info, config, delay_s: float):
 class NeuromuscularDelay(Effect):
     name = "neuromuscular_delay"
     acts_before_onset = False  # changes nothing in the settled cruise
+    reads_rider_gains = True  # K_r, D_r are in its MatrixGain
     description = "reflex latency: the rider's Table 6 PD acts on the state of delay_s ago"
     parameters = (
         EffectParameter(

@@ -36,6 +36,12 @@ import numpy as np
 import pandas as pd
 
 from scooter_drake.config import SimulationConfig
+from scooter_drake.diagram import (
+    MakeScooterDiagram,
+    ScooterDiagram,
+    is_rider_gain_path,
+    with_rider_gains,
+)
 from scooter_drake.evaluation.prepared import with_braking_level
 from scooter_drake.parameters import ParameterSet
 from scooter_drake.simulate import (
@@ -117,6 +123,35 @@ class ModelEvaluator:
         # may share it (the key says which model and lead a state is of).
         self.cruise_states: dict = {}
         self._base_keys: dict = {}  # case -> its key in cruise_states (cruise_from_base)
+        self._diagrams: dict = {}  # case -> ScooterDiagram reused across x (reuses_diagrams)
+
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        state["_diagrams"] = {}  # Drake diagrams do not pickle: each process builds its own
+        return state
+
+    @property
+    def reuses_diagrams(self) -> bool:
+        """Whether every x is simulated on one built diagram per case: when the parameters are
+        rider gains only (``diagram.RIDER_GAIN_PATHS``), no builder hook is given and the base
+        model allows it (``numerics.reuse_between_runs``, False: a new diagram at every x, the path
+        before issue 17)."""
+        return (
+            self.parameters is not None
+            and not self.extra_systems
+            and self.base.numerics.reuse_between_runs
+            and all(is_rider_gain_path(path) for path in self.parameters.paths)
+        )
+
+    def _diagram(self, config: SimulationConfig, case: Case) -> ScooterDiagram | None:
+        """The built diagram to simulate ``case`` of ``config`` on (None: build a new one)."""
+        if not self.reuses_diagrams:
+            return None
+        built = self._diagrams.get(case)
+        built = MakeScooterDiagram(config) if built is None else with_rider_gains(built, config)
+        if built is not None:
+            self._diagrams[case] = built
+        return built
 
     def config_at(self, x) -> SimulationConfig:
         """The model at ``x`` (a deep copy; the base is never modified)."""
@@ -162,12 +197,14 @@ class ModelEvaluator:
         end = config.maneuver.t_brake_s + self.window_s
         frames = {}
         for case in self.cases if cases is None else cases:
+            config_of_case = case_config(config, case)
             frames[case.key] = simulate_from(
-                case_config(config, case),
+                config_of_case,
                 self.cruise(config, case),
                 end_time_s=end,
                 extra_systems=self.extra_systems,
                 strict=False,
+                built=self._diagram(config_of_case, case),
             )
         return frames
 

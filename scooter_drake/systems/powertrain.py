@@ -73,11 +73,16 @@ class PowertrainParams:
         """Front wheel speed [rad/s] at which the motor stops driving."""
         return self.cutoff_speed_kmh / 3.6 / self.speedometer_radius_m
 
+    @property
+    def fade_wheel_speed_radps(self) -> float:
+        """Front wheel speed [rad/s] below which the cut-off does not act (the fade's start)."""
+        return self.cutoff_wheel_speed_radps * (1.0 - self.fade_kmh / self.cutoff_speed_kmh)
+
 
 def motor_torque_expression(params: PowertrainParams, throttle, omega_front) -> Expression:
     """Driving torque T_f [N m] of the hub motor at throttle S_a and front wheel speed [rad/s]."""
     omega_cut = params.cutoff_wheel_speed_radps
-    omega_fade = omega_cut * (1.0 - params.fade_kmh / params.cutoff_speed_kmh)
+    omega_fade = params.fade_wheel_speed_radps
     power_limited = params.motor_peak_power_W / max(omega_front, 1e-6)
     torque = min(params.motor_peak_torque_Nm, power_limited)
     if params.fade_kmh > 0.0:

@@ -346,6 +346,7 @@ class BatchEvaluator:
         if self.executor is None:
             self.executor = SerialExecutor()
         self._memo: dict[Key, tuple[float, float, str]] = {}
+        self._prefetched: set[Key] = set()  # computed ahead, not yet asked for
         if self.log is not None:
             for record in self.log.records:
                 self._memo.setdefault(x_key(record.x), (record.cost, record.wall_time_s, ""))
@@ -357,26 +358,50 @@ class BatchEvaluator:
         """One point (serial solvers, e.g. Drake's cost callback)."""
         return float(self.evaluate(np.asarray(x, dtype=float).reshape(1, -1))[0])
 
-    def evaluate(self, X: Any, stage: str = "") -> np.ndarray:
-        """Costs of the rows of ``X`` (shape ``(m, n)``, physical units), non-finite -> penalty."""
-        X = np.atleast_2d(np.asarray(X, dtype=float))
-        keys = [x_key(x) for x in X]
-        hit = [k in self._memo for k in keys]
+    def _compute(self, X: np.ndarray, keys: list) -> None:
+        """Compute the rows of ``X`` not in the memo (each once), in parallel, into the memo."""
         pending: dict[Key, int] = {}
         for i, k in enumerate(keys):
             if k not in self._memo and k not in pending:
                 pending[k] = i
         order = list(pending.items())
-        if order:
-            fn = partial(timed_call, self.objective)
-            xs = [X[i].copy() for _, i in order]
-            for j, result in self.executor.map_as_completed(fn, xs):
-                key, i = order[j]
-                cost = float(result.value)
-                self.n_objective_calls += 1
-                if self.log is not None:
-                    self.log.append(X[i], cost, result.wall_time_s, result.worker, self.tag)
-                self._memo[key] = (cost, result.wall_time_s, result.worker)
+        if not order:
+            return
+        fn = partial(timed_call, self.objective)
+        xs = [X[i].copy() for _, i in order]
+        for j, result in self.executor.map_as_completed(fn, xs):
+            key, i = order[j]
+            cost = float(result.value)
+            self.n_objective_calls += 1
+            if self.log is not None:
+                self.log.append(X[i], cost, result.wall_time_s, result.worker, self.tag)
+            self._memo[key] = (cost, result.wall_time_s, result.worker)
+
+    def prefetch(self, X: Any) -> None:
+        """Compute the rows of ``X`` now, in one parallel batch, for a solver that will ask for
+        some of them one at a time (the pattern search's two directions along a coordinate).
+        No history row: a point counts as evaluated when the solver asks for it. Computed only
+        with a parallel executor (serially, the look-ahead would only add evaluations)."""
+        if self.executor.workers < 2:
+            return
+        X = np.atleast_2d(np.asarray(X, dtype=float))
+        keys = [x_key(x) for x in X]
+        self._prefetched.update(k for k in keys if k not in self._memo)
+        self._compute(X, keys)
+
+    @property
+    def n_speculative(self) -> int:
+        """Points computed by :meth:`prefetch` that the solver has not asked for (yet)."""
+        return len(self._prefetched)
+
+    def evaluate(self, X: Any, stage: str = "") -> np.ndarray:
+        """Costs of the rows of ``X`` (shape ``(m, n)``, physical units), non-finite -> penalty."""
+        X = np.atleast_2d(np.asarray(X, dtype=float))
+        keys = [x_key(x) for x in X]
+        # a prefetched point is the solver's own evaluation the first time it asks for it
+        hit = [k in self._memo and k not in self._prefetched for k in keys]
+        self._compute(X, keys)
+        self._prefetched.difference_update(keys)
         out = np.empty(len(X))
         first_seen: set[Key] = set()
         for i, k in enumerate(keys):

@@ -18,6 +18,7 @@ from pymoo.algorithms.soo.nonconvex.pattern import (
     calc_sign,
     exploration_move,
     pattern_move,
+    step_along_axis,
 )
 from pymoo.core.crossover import Crossover
 from pymoo.core.population import Population
@@ -59,6 +60,10 @@ class UnitBatchProblem(Problem):
     def _evaluate(self, X, out, *args, **kwargs):
         x = self.scaling.to_x(np.atleast_2d(X))
         out["F"] = self.evaluator.evaluate(x, stage=self.stage).reshape(-1, 1)
+
+    def prefetch(self, X) -> None:
+        """Compute the unit-box points ``X`` ahead (:meth:`BatchEvaluator.prefetch`)."""
+        self.evaluator.prefetch(self.scaling.to_x(np.atleast_2d(X)))
 
 
 class StochasticUniformRankSelection(Selection):
@@ -142,35 +147,75 @@ class SeededPatternSearch(PatternSearch):
     ``self.random_state`` (pymoo calls ``exploration_move`` without it, so the order of the
     coordinates, hence the sequence of points, changes from run to run)."""
 
+    def __init__(self, *args, speculative: bool = False, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.speculative = speculative
+
+    def _explore(self, center, order=None):
+        if not self.speculative:
+            return exploration_move(
+                self.problem, center, self._sign, self._delta, self._rho,
+                random_state=self.random_state,
+            )  # fmt: skip
+        if order is None:
+            order = self.random_state.permutation(self.problem.n_var)
+        return speculative_exploration_move(
+            self.problem, center, self._sign, self._delta, self._rho, order
+        )
+
+    def _pattern_trial(self):
+        """The pattern move's trial point, and the coordinate order of the exploration around it
+        (None: drawn by the exploration). Speculative: the order is drawn now (nothing draws from
+        the random state in between, so the sequence is unchanged), and the trial goes to the
+        executor with the exploration's first step from it, which is asked for whatever the trial
+        gives: the two in one batch."""
+        trial = pattern_move(self.problem, self._center, self._direction, self.step_size)
+        self._sign = calc_sign(self._direction)
+        if not self.speculative:
+            return trial, None
+        order = self.random_state.permutation(self.problem.n_var)
+        first = step_along_axis(
+            self.problem, trial.X, self._sign[order[0]] * self._rho * self._delta, order[0]
+        )
+        self.problem.prefetch(np.vstack([trial.X, first.X]))
+        return trial, order
+
     def _next(self):
         has_improved = is_better(self._explr, self._center)
         if not has_improved:
             self.n_not_improved += 1
             self._rho = self.init_rho**self.n_not_improved
-            self._explr = yield from exploration_move(
-                self.problem,
-                self._center,
-                self._sign,
-                self._delta,
-                self._rho,
-                random_state=self.random_state,
-            )
+            self._explr = yield from self._explore(self._center)
         else:
             self._direction = self._explr.X - self._center.X
             self._center = self._explr
-            self._trial = yield pattern_move(
-                self.problem, self._center, self._direction, self.step_size
-            )
-            self._sign = calc_sign(self._direction)
-            self._explr = yield from exploration_move(
-                self.problem,
-                self._trial,
-                self._sign,
-                self._delta,
-                self._rho,
-                random_state=self.random_state,
-            )
+            trial, order = self._pattern_trial()
+            self._trial = yield trial
+            self._explr = yield from self._explore(self._trial, order)
         self.pop = Population.create(self._center, self._explr)
+
+
+def speculative_exploration_move(problem, center, sign, delta, rho, order):
+    """pymoo 0.6.2's ``exploration_move`` (the same points, in the same order, the same
+    decisions) with both directions along each coordinate computed at once: before the step
+    +delta is asked for, the steps +delta and -delta from the same centre go to the executor as
+    one batch (``problem.evaluator.prefetch``), so that with two workers the -delta step, asked
+    for when +delta does not improve (the usual case near the optimum), costs no wall time.
+    Written here because pymoo's function evaluates one point at a time and has no hook for a
+    look-ahead. ``order``: the coordinates' order (pymoo draws it from the random state first).
+    """
+    for k in order:
+        step = sign[k] * rho * delta
+        trials = [step_along_axis(problem, center.X, s * step, k) for s in (1.0, -1.0)]
+        problem.prefetch(np.vstack([trial.X for trial in trials]))
+        explored = yield trials[0]
+        if is_better(explored, center, eps=0.0):
+            center = explored
+            continue
+        explored = yield trials[1]  # the -delta step from the same (unchanged) centre
+        if is_better(explored, center, eps=0.0):
+            center = explored
+    return center
 
 
 class GATermination(Termination):
@@ -330,6 +375,7 @@ def _run_pattern_search(
         x0=x0,
         init_delta=float(opts["ps_initial_mesh"]) / contraction,
         init_rho=contraction,
+        speculative=bool(opts["ps_speculative"]),
     )
     termination = PSTermination(
         opts["ps_max_iterations"],
@@ -346,6 +392,7 @@ def _run_pattern_search(
         "ps_reason": termination.reason,
         "ps_final_mesh": termination.mesh,
         "ps_evaluations": evaluator.n_evaluations - n_before,
+        "ps_speculative_evaluations": evaluator.n_speculative,
     }
     message = f"PS stopped after {termination.iteration} iterations: {termination.reason}"
     return message, details

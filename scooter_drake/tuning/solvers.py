@@ -28,7 +28,9 @@ best with the ``patternsearch`` settings of Table 8, both with pymoo:
   ``sum_i 0.5^(3-i) |b_i - b_(i-1)| / (|b_(i-1)| + 1) / 3 <= 0.001`` (the form MATLAB's ``ga``
   uses, the most recent change weighted most);
 * pattern search: pymoo's ``PatternSearch`` (Hooke-Jeeves: coordinate exploration and pattern
-  moves, evaluated one point at a time) from the GA best, initial mesh 0.2 in unit-scaled
+  moves, each point asked for one at a time; with a parallel executor the two directions along
+  a coordinate are computed as one batch, ``ps_speculative``, so that the second is ready when
+  the first fails: the same points and decisions) from the GA best, initial mesh 0.2 in unit-scaled
   variables, contraction 0.5 after an unsuccessful exploration (pymoo never expands the mesh,
   MATLAB's GPS doubles it after a success); stop when the mesh is below 0.001, when the step
   and the mesh are both below 0.01, when the cost change and the mesh are below 0.001 and 0.01,
@@ -93,6 +95,9 @@ DEFAULT_OPTIONS: dict[str, dict[str, Any]] = {
         "ps_step_tolerance": 0.01,
         "ps_mesh_tolerance": 1e-3,
         "ps_max_iterations": 20,
+        # Both directions along a coordinate computed at once with a parallel executor: the same
+        # search, the -delta step ready when +delta fails (False: one point at a time).
+        "ps_speculative": True,
         "penalty": 1e12,
     },
     "cmaes": {
