@@ -242,8 +242,8 @@ class CheckpointedRun:
         run(built, context, config.maneuver.duration_s)
         after = to_dataframe(built, context, measure=False)
         # The sample at the restart is this run's: a restarted discrete plant reports another
-        # acceleration there (that of the step it is about to take, not of the one that ended
-        # there; measured), while its state, hence every later sample, is the same.
+        # acceleration there (measured, see simulate_from), while its state, hence every later
+        # sample, is the same.
         before = self.raw[self.raw["time_s"] <= time_s + 1e-9]
         after = after[after["time_s"] > time_s + 1e-9]
         frame = pd.concat([before, after], ignore_index=True)
@@ -360,7 +360,10 @@ def simulate_from(
     ``config`` may differ from the one the state was made with only in what acts after the
     snapshot (braking level, braking duration); otherwise the restart would silently mix two
     models, so a different cruise key raises ValueError (``strict=False`` skips the check, e.g.
-    to continue one cruise state at several time steps). The DataFrame starts at the snapshot.
+    to continue one cruise state at several time steps). The DataFrame starts at the snapshot;
+    its first sample's accelerometer reading is not that of a run that went on through the
+    snapshot (measured: 0.85 m/s^2 apart in an acceleration; the plant's state, hence every
+    later sample, is the same).
     """
     if strict and cruise_key(config) != saved.config_key:
         raise ValueError(

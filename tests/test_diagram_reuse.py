@@ -59,9 +59,9 @@ def frames():
     reused = _evaluator(_config())
     assert reused.reuses_diagrams
     at_a = reused.simulate(X_A)["heavy"]
-    diagram = reused._diagrams[Case("heavy", 1.0)].diagram
+    diagram = reused.shared_diagram(Case("heavy", 1.0)).diagram
     at_b = reused.simulate(X_B)["heavy"]
-    assert reused._diagrams[Case("heavy", 1.0)].diagram is diagram  # not rebuilt
+    assert reused.shared_diagram(Case("heavy", 1.0)).diagram is diagram  # not rebuilt
     config = _config()
     config.numerics.reuse_between_runs = False
     fresh = _evaluator(config)
@@ -122,9 +122,45 @@ def test_zero_gains_are_refused_and_change_nothing():
     assert built.systems["rider"].gains == before
 
 
-def test_the_evaluator_pickles_without_its_diagrams():
+def test_a_copy_in_the_same_process_reuses_the_diagram():
+    """A worker process unpickles a new copy of the objective with every task: the copies of one
+    evaluator share the diagram the process built (a process-wide cache), and the diagram does
+    not travel in the pickle."""
     evaluator = _evaluator(_config())
     evaluator.simulate(X_A)
-    assert evaluator._diagrams
-    clone = pickle.loads(pickle.dumps(evaluator))
-    assert clone._diagrams == {} and clone.cruise_states.keys() == evaluator.cruise_states.keys()
+    diagram = evaluator.shared_diagram(Case("heavy", 1.0)).diagram
+    text = pickle.dumps(evaluator)
+    assert b"ScooterDiagram" not in text
+    clone = pickle.loads(text)
+    clone.simulate(X_B)
+    assert clone.shared_diagram(Case("heavy", 1.0)).diagram is diagram
+    # another base model (here: another time step) gets a diagram of its own
+    other = _config()
+    other.numerics.time_step_s = 0.001
+    second = _evaluator(other)
+    assert second.shared_diagram(Case("heavy", 1.0)) is None
+    second.simulate(X_A)
+    assert second.shared_diagram(Case("heavy", 1.0)).diagram is not diagram
+
+
+def _diagram_in_worker(evaluator) -> tuple[int, bool]:
+    """(worker pid, whether this task found a built diagram before simulating)."""
+    import os
+
+    found = evaluator.shared_diagram(Case("heavy", 1.0)) is not None
+    evaluator.simulate(X_B)
+    return os.getpid(), found
+
+
+def test_tasks_in_one_worker_process_share_the_diagram():
+    """The executor pickles the objective with each task: the tasks below arrive in the workers
+    as separate copies, and each worker builds the diagram for its first task only."""
+    from scooter_drake.executors import make_executor
+
+    evaluator = _evaluator(_config())
+    with make_executor(2) as executor:
+        results = [
+            value for _, value in executor.map_as_completed(_diagram_in_worker, [evaluator] * 4)
+        ]
+    workers = {pid for pid, _ in results}
+    assert sum(found for _, found in results) == len(results) - len(workers)

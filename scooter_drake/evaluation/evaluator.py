@@ -29,13 +29,14 @@ objective of a solver.
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 from typing import Protocol
 
 import numpy as np
 import pandas as pd
 
-from scooter_drake.config import SimulationConfig
+from scooter_drake.config import SimulationConfig, dump_config
 from scooter_drake.diagram import (
     MakeScooterDiagram,
     ScooterDiagram,
@@ -90,6 +91,13 @@ def case_config(config: SimulationConfig, case: Case) -> SimulationConfig:
     return with_braking_level(config, case.braking_level)
 
 
+# Built diagrams shared by the copies of an evaluator in one process (a worker process unpickles
+# a new copy of the objective with every task): (the base config's YAML, case) -> ScooterDiagram,
+# the last SHARED_DIAGRAMS_KEPT used kept. Only for ModelEvaluator.reuses_diagrams.
+_SHARED_DIAGRAMS: collections.OrderedDict = collections.OrderedDict()
+SHARED_DIAGRAMS_KEPT = 4
+
+
 @dataclasses.dataclass
 class ModelEvaluator:
     """The model ``parameters.apply(base, x)`` simulated on ``cases`` and scored by ``score``.
@@ -123,12 +131,7 @@ class ModelEvaluator:
         # may share it (the key says which model and lead a state is of).
         self.cruise_states: dict = {}
         self._base_keys: dict = {}  # case -> its key in cruise_states (cruise_from_base)
-        self._diagrams: dict = {}  # case -> ScooterDiagram reused across x (reuses_diagrams)
-
-    def __getstate__(self) -> dict:
-        state = dict(self.__dict__)
-        state["_diagrams"] = {}  # Drake diagrams do not pickle: each process builds its own
-        return state
+        self._fingerprint: str | None = None  # the base config's YAML (reuses_diagrams)
 
     @property
     def reuses_diagrams(self) -> bool:
@@ -147,11 +150,24 @@ class ModelEvaluator:
         """The built diagram to simulate ``case`` of ``config`` on (None: build a new one)."""
         if not self.reuses_diagrams:
             return None
-        built = self._diagrams.get(case)
+        key = self._diagram_key(case)
+        built = _SHARED_DIAGRAMS.get(key)
         built = MakeScooterDiagram(config) if built is None else with_rider_gains(built, config)
         if built is not None:
-            self._diagrams[case] = built
+            _SHARED_DIAGRAMS[key] = built
+            _SHARED_DIAGRAMS.move_to_end(key)
+            while len(_SHARED_DIAGRAMS) > SHARED_DIAGRAMS_KEPT:
+                _SHARED_DIAGRAMS.popitem(last=False)
         return built
+
+    def _diagram_key(self, case: Case) -> tuple:
+        if self._fingerprint is None:
+            self._fingerprint = dump_config(self.base)
+        return self._fingerprint, case
+
+    def shared_diagram(self, case: Case) -> ScooterDiagram | None:
+        """The built diagram this process keeps for ``case`` (:attr:`reuses_diagrams`)."""
+        return _SHARED_DIAGRAMS.get(self._diagram_key(case))
 
     def config_at(self, x) -> SimulationConfig:
         """The model at ``x`` (a deep copy; the base is never modified)."""
@@ -185,7 +201,10 @@ class ModelEvaluator:
             self._base_keys[case] = key
 
     def prepare(self, cases=None) -> ModelEvaluator:
-        """Compute the shared cruise states of ``cases`` (default all) here, once."""
+        """Compute the shared cruise states of ``cases`` (default all) here, once (and the key
+        of the shared diagrams, so that it travels pickled)."""
+        if self.reuses_diagrams:
+            self._diagram_key(self.cases[0])
         if self.cruise_from_base:
             for case in self.cases if cases is None else cases:
                 self.cruise(self.base, case)

@@ -141,7 +141,9 @@ class TuningResult:
     names : list of str
         Parameter names, the order of ``x``.
     n_objective_calls : int
-        Points actually computed by the objective in this run (not from memory or the log).
+        Points actually computed by the objective in this run (not from memory or the log),
+        the pattern search's look-ahead included (``details["ps_speculative_evaluations"]`` of
+        them were never asked for).
     n_cached : int
         Points answered from memory or the checkpoint log.
     details : dict
