@@ -363,3 +363,14 @@ def validate(config) -> None:
 def dump_config(config: SimulationConfig) -> str:
     """YAML text of ``config`` (loadable by :func:`load_config`)."""
     return yaml_dump_typed(config)
+
+
+def results_key(config: SimulationConfig) -> str:
+    """:func:`dump_config` of ``config`` with the settings that change no result (only how
+    much work is shared: ``numerics.reuse_between_runs``) at their defaults: the text that
+    checkpoints, fingerprints and caches of results are keyed by, so that a log written with
+    another such setting (or before it existed) still resumes."""
+    neutral = dataclasses.replace(
+        config, numerics=dataclasses.replace(config.numerics, reuse_between_runs=True)
+    )
+    return dump_config(neutral)

@@ -347,7 +347,8 @@ def set_rider_gains(plant: MultibodyPlant, info: RiderInfo, config) -> bool:
     a context made after the change simulates exactly as a diagram built with the new gains,
     ``tests/test_diagram_reuse.py``). Returns False, changing nothing, where the built diagram
     cannot take them: an explicit PD (the gains are in the controller system) or a joint whose
-    controller the new gains would add or remove (zero gains)."""
+    controller the new gains would add or remove (zero gains). (The joint controller's own
+    ``kp``, ``kd``, used only by the explicit PD, keep the values of the build.)"""
     if info.pd_mode != "implicit":
         return False
     gains, extra = joint_gains(config, info.q0, info.default_gains)

@@ -236,6 +236,10 @@ class CheckpointedRun:
         time_s, groups = earlier[-1]
         built = MakeScooterDiagram(config)
         context = built.diagram.CreateDefaultContext()
+        if [len(g) for g in groups] != [
+            context.get_discrete_state(i).size() for i in range(context.num_discrete_state_groups())
+        ]:
+            return simulate(config)  # another diagram (an effect's state): no restart
         context.SetTime(time_s)
         for i, values in enumerate(groups):
             context.get_mutable_discrete_state(i).SetFromVector(values)
@@ -308,12 +312,12 @@ def _groups_by_system(diagram, context) -> dict:
 
 def cruise_key(config: SimulationConfig) -> str:
     """The config with the braking-only fields neutralised: equal keys give equal cruise states."""
-    from scooter_drake.config import dump_config
+    from scooter_drake.config import results_key
 
     neutral = dataclasses.replace(
         config, maneuver=dataclasses.replace(config.maneuver, braking_level=0.0, braking_s=1.0)
     )
-    return dump_config(neutral)
+    return results_key(neutral)
 
 
 def save_state(built: ScooterDiagram, context, config: SimulationConfig) -> SavedState:

@@ -64,10 +64,12 @@ def frames():
     assert reused.shared_diagram(Case("heavy", 1.0)).diagram is diagram  # not rebuilt
     config = _config()
     config.numerics.reuse_between_runs = False
-    fresh = _evaluator(config)
+    fresh = ModelEvaluator(config, GAINS, [Case("heavy", 1.0)], window_s=WINDOW_S, lead_s=0.1)
     fresh.cruise_states = reused.cruise_states  # the same cruise: only the diagram differs
     assert not fresh.reuses_diagrams
-    return at_a, at_b, fresh.simulate(X_B)["heavy"]
+    at_b_fresh = fresh.simulate(X_B)["heavy"]
+    assert len(reused.cruise_states) == 1  # the switch changes no key: one cruise served both
+    return at_a, at_b, at_b_fresh
 
 
 def test_a_reused_diagram_simulates_as_a_new_build(frames):
@@ -118,8 +120,23 @@ def test_zero_gains_are_refused_and_change_nothing():
     before = dict(built.systems["rider"].gains)
     config.model.rider_gains["knee_flexion"] = [0.0, 0.0]
     config.model.rider_extra_stiffness_Nm_per_rad = 0.0
+    actuators = _actuator_gains(built)
     assert with_rider_gains(built, config) is None
     assert built.systems["rider"].gains == before
+    assert _actuator_gains(built) == actuators
+
+
+def _actuator_gains(built) -> dict:
+    from pydrake.multibody.tree import JointActuatorIndex
+
+    plant = built.plant
+    out = {}
+    for i in range(plant.num_actuators()):
+        actuator = plant.get_joint_actuator(JointActuatorIndex(i))
+        if actuator.has_controller():
+            gains = actuator.get_controller_gains()
+            out[actuator.joint().name()] = (gains.p, gains.d)
+    return out
 
 
 def test_a_copy_in_the_same_process_reuses_the_diagram():

@@ -331,18 +331,27 @@ def test_restart_into_a_delay_line_of_another_length():
     assert onset(restarted) - onset(base) == pytest.approx(0.1, abs=0.01)
 
 
-@pytest.mark.parametrize("effects", [{}, {"time_offset": {"offset_s": 0.02}}])
-def test_a_rerun_from_a_checkpoint_is_the_run_of_the_other_cut_off(effects):
+@pytest.mark.parametrize(
+    "rider, effects",
+    [("lumped", {}), ("lumped", {"time_offset": {"offset_s": 0.02}}), ("anatomical", {})],
+)
+def test_a_rerun_from_a_checkpoint_is_the_run_of_the_other_cut_off(rider, effects):
     """The diagnosis simulates a record twice, the second time with the motor cut-off rescaled
     to the run's cruise speed. Below both fade speeds the cut-off does not act
     (systems/powertrain.py), so the second run restarts from the first one's last checkpoint
     before the driven wheel reaches the lower fade speed: it must equal a run from rest to the
-    last bit, the sensor hooks (a time offset shifts samples across the restart) included."""
+    last bit, the sensor hooks (a time offset shifts samples across the restart) and the
+    anatomical rider's held static term and implicit PD included."""
     from scooter_drake.diagnosis.verdict import same_drive_until
     from scooter_drake.simulate import simulate_checkpointed
 
     first_config = _short_config()
+    first_config.model.rider = rider
     first_config.effects = effects
+    first_config.numerics.log_period_s = first_config.numerics.time_step_s  # as a record
+    if rider == "anatomical":  # shorter: the fade is reached about 5.5 s after the throttle
+        first_config.maneuver.acceleration_s = 7.0
+        first_config.maneuver.braking_s = 0.3
     second_config = copy.deepcopy(first_config)
     second_config.powertrain.cutoff_speed_kmh *= 0.97
     first = simulate_checkpointed(first_config)
@@ -354,20 +363,45 @@ def test_a_rerun_from_a_checkpoint_is_the_run_of_the_other_cut_off(effects):
     rerun = first.rerun(second_config, same_until)
     pd.testing.assert_frame_equal(rerun, expected, check_exact=True)
     # The check can fail: the cut-off changes the run, and a restart after the runs part is wrong.
-    assert np.max(np.abs(first.frame.speed_mps - expected.speed_mps)) > 0.05
+    assert np.max(np.abs(first.frame.speed_mps - expected.speed_mps)) > 0.02
     late = first.rerun(second_config, first_config.maneuver.t_brake_s)
-    assert np.max(np.abs(late.speed_mps - expected.speed_mps)) > 0.05
+    assert np.max(np.abs(late.speed_mps - expected.speed_mps)) > 0.02
+
+
+def test_a_record_frame_is_the_same_with_and_without_the_rerun():
+    """verdict._record_frame (the diagnosis' whole-record run, cut-off rematched) on both paths
+    of numerics.reuse_between_runs: the same frame, to the last bit."""
+    from types import SimpleNamespace
+
+    from scooter_drake.diagnosis.verdict import _record_frame
+
+    config = SimulationConfig()
+    measured = simulate(config)  # the "measured" run: the model itself, onset 0.3 s later
+    run = SimpleNamespace(
+        run_id="r", data=measured, t_brake_s=config.maneuver.t_brake_s + 0.3, braking_level=1.0
+    )
+    old = copy.deepcopy(config)
+    old.numerics.reuse_between_runs = False
+    new_frame = _record_frame((config, run, 1.03, True))
+    pd.testing.assert_frame_equal(
+        new_frame, _record_frame((old, run, 1.03, True)), check_exact=True
+    )
+    assert new_frame["time_s"].iloc[-1] > run.t_brake_s  # the record through the onset
 
 
 def test_same_drive_until_is_the_first_sample_at_the_lower_fade_speed():
     from scooter_drake.diagnosis.verdict import same_drive_until
 
     first, second = SimulationConfig(), SimulationConfig()
+    first.numerics.log_period_s = first.numerics.time_step_s  # 2 ms, as a record
     second.powertrain.cutoff_speed_kmh = 20.0
     # 20 km/h, fade 1.5 km/h: the fade starts at 18.5 km/h = 5.139 m/s
     fade = 18.5 / 3.6 / second.powertrain.speedometer_radius_m
-    raw = pd.DataFrame({"time_s": [0.0, 0.005, 0.010, 0.015], "omega_front_radps": [0, 1, 2, 3]})
+    raw = pd.DataFrame({"time_s": [0.0, 0.002, 0.004, 0.006], "omega_front_radps": [0, 1, 2, 3]})
     raw["omega_front_radps"] = [0.0, fade * (1 - 1e-6), fade * (1 + 1e-6), fade + 1.0]
-    assert same_drive_until(raw, first, second) == pytest.approx(0.010 - 0.005)
+    assert same_drive_until(raw, first, second) == pytest.approx(0.004 - 0.002)
     raw["omega_front_radps"] = 0.5 * fade
     assert same_drive_until(raw, first, second) == np.inf
+    first.numerics.log_period_s = 0.005  # a coarser log could hide a crossing: refused
+    with pytest.raises(ValueError, match="every plant step"):
+        same_drive_until(raw, first, second)

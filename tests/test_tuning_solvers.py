@@ -107,7 +107,18 @@ def test_ga_ps_with_a_process_pool_equals_serial():
     assert pooled.n_objective_calls + pooled.n_cached == pooled.n_evaluations + speculative
 
 
-def test_the_pattern_search_without_look_ahead_asks_for_the_same_points():
+def test_the_pattern_search_without_look_ahead_asks_for_the_same_points(monkeypatch):
+    from scooter_drake.tuning.pymoo_algorithms import SeededPatternSearch
+
+    trials = []  # pattern moves made with the look-ahead (their trial computed ahead)
+    original = SeededPatternSearch._pattern_trial
+
+    def counted(self):
+        trial, order = original(self)
+        trials.append(order is not None)
+        return trial, order
+
+    monkeypatch.setattr(SeededPatternSearch, "_pattern_trial", counted)
     problem = TuningProblem(SPHERE_PARAMS, sphere)
     opts = dict(SMALL_GA, max_generations=2, ps_max_iterations=4)
     with make_executor(2) as ex:
@@ -122,6 +133,13 @@ def test_the_pattern_search_without_look_ahead_asks_for_the_same_points():
     assert plain.n_objective_calls + plain.n_cached == plain.n_evaluations
     # a point computed ahead is the solver's own evaluation when it asks for it, not a cached one
     assert ahead.history["cached"].equals(plain.history["cached"])
+    # the look-ahead ran: pattern moves with their trial computed ahead, and points never asked
+    assert True in trials and False in trials  # (the run without look-ahead made them too)
+    assert ahead.details["ps_speculative_evaluations"] > 0
+    assert (
+        ahead.n_objective_calls
+        == plain.n_objective_calls + ahead.details["ps_speculative_evaluations"]
+    )
 
 
 def test_ga_stops_at_the_cost_limit():

@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from scooter_drake.config import dump_config
+from scooter_drake.config import results_key
 
 #: Bumped whenever what a stored fit means changes (the likelihood, the simulation of a
 #: candidate): a checkpoint of an older format is ignored, never reused.
@@ -53,7 +53,7 @@ def fit_key(model, held_out_runs, max_evaluations: int) -> str:
     parts = {
         "format": CHECKPOINT_FORMAT,
         "version": _package_version(),
-        "base": dump_config(model.base),
+        "base": results_key(model.base),
         "effects": list(model.effect_names),
         "parameters": [(p.path, p.lower, p.upper) for p in (model.parameters or ())],
         "fit": [_run_digest(r) for r in model.runs],

@@ -166,8 +166,14 @@ def same_drive_until(raw: pd.DataFrame, first: SimulationConfig, second: Simulat
     """The time [s] up to which the run ``raw`` of ``first`` is also that of ``second``, a config
     that differs from it in the motor cut-off speed only: the cut-off acts only above the speed
     where its torque fade starts (``systems/powertrain.py``), so the runs part when the driven
-    front wheel first reaches the lower of the two fade speeds (one log period earlier, as the
-    state is logged at the log rate; never, if it does not)."""
+    front wheel first reaches the lower of the two fade speeds (one step earlier; never, if it
+    does not). ``raw`` must be logged at every plant step (:func:`record_config` does): at a
+    coarser rate the speed could cross between two samples unseen."""
+    if first.numerics.log_period_s != first.numerics.time_step_s:
+        raise ValueError(
+            f"same_drive_until: the run is logged every {first.numerics.log_period_s} s, not at "
+            f"every plant step ({first.numerics.time_step_s} s)"
+        )
     threshold = min(
         first.powertrain.fade_wheel_speed_radps, second.powertrain.fade_wheel_speed_radps
     )

@@ -31,12 +31,13 @@ from __future__ import annotations
 
 import collections
 import dataclasses
+import threading
 from typing import Protocol
 
 import numpy as np
 import pandas as pd
 
-from scooter_drake.config import SimulationConfig, dump_config
+from scooter_drake.config import SimulationConfig, results_key
 from scooter_drake.diagram import (
     MakeScooterDiagram,
     ScooterDiagram,
@@ -93,9 +94,17 @@ def case_config(config: SimulationConfig, case: Case) -> SimulationConfig:
 
 # Built diagrams shared by the copies of an evaluator in one process (a worker process unpickles
 # a new copy of the objective with every task): (the base config's YAML, case) -> ScooterDiagram,
-# the last SHARED_DIAGRAMS_KEPT used kept. Only for ModelEvaluator.reuses_diagrams.
-_SHARED_DIAGRAMS: collections.OrderedDict = collections.OrderedDict()
+# the last SHARED_DIAGRAMS_KEPT used kept, one cache per thread (a diagram's systems keep
+# scratch buffers: two threads must not simulate on one). Only for ModelEvaluator.reuses_diagrams.
+_THREAD = threading.local()
 SHARED_DIAGRAMS_KEPT = 4
+
+
+def _shared_diagrams() -> collections.OrderedDict:
+    cache = getattr(_THREAD, "diagrams", None)
+    if cache is None:
+        cache = _THREAD.diagrams = collections.OrderedDict()
+    return cache
 
 
 @dataclasses.dataclass
@@ -150,24 +159,24 @@ class ModelEvaluator:
         """The built diagram to simulate ``case`` of ``config`` on (None: build a new one)."""
         if not self.reuses_diagrams:
             return None
-        key = self._diagram_key(case)
-        built = _SHARED_DIAGRAMS.get(key)
+        cache, key = _shared_diagrams(), (self._base_fingerprint(), case)
+        built = cache.get(key)
         built = MakeScooterDiagram(config) if built is None else with_rider_gains(built, config)
         if built is not None:
-            _SHARED_DIAGRAMS[key] = built
-            _SHARED_DIAGRAMS.move_to_end(key)
-            while len(_SHARED_DIAGRAMS) > SHARED_DIAGRAMS_KEPT:
-                _SHARED_DIAGRAMS.popitem(last=False)
+            cache[key] = built
+            cache.move_to_end(key)
+            while len(cache) > SHARED_DIAGRAMS_KEPT:
+                cache.popitem(last=False)
         return built
 
-    def _diagram_key(self, case: Case) -> tuple:
+    def _base_fingerprint(self) -> str:
         if self._fingerprint is None:
-            self._fingerprint = dump_config(self.base)
-        return self._fingerprint, case
+            self._fingerprint = results_key(self.base)
+        return self._fingerprint
 
     def shared_diagram(self, case: Case) -> ScooterDiagram | None:
-        """The built diagram this process keeps for ``case`` (:attr:`reuses_diagrams`)."""
-        return _SHARED_DIAGRAMS.get(self._diagram_key(case))
+        """The built diagram this process (thread) keeps for ``case`` (:attr:`reuses_diagrams`)."""
+        return _shared_diagrams().get((self._base_fingerprint(), case))
 
     def config_at(self, x) -> SimulationConfig:
         """The model at ``x`` (a deep copy; the base is never modified)."""
@@ -204,7 +213,7 @@ class ModelEvaluator:
         """Compute the shared cruise states of ``cases`` (default all) here, once (and the key
         of the shared diagrams, so that it travels pickled)."""
         if self.reuses_diagrams:
-            self._diagram_key(self.cases[0])
+            self._base_fingerprint()
         if self.cruise_from_base:
             for case in self.cases if cases is None else cases:
                 self.cruise(self.base, case)

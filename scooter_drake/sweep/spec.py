@@ -54,7 +54,7 @@ import pandas as pd
 import yaml
 
 from scooter_drake import yaml_io
-from scooter_drake.config import SimulationConfig, check_config, dump_config
+from scooter_drake.config import SimulationConfig, check_config, results_key
 from scooter_drake.sweep.plan import build_config, plan_runs
 
 __all__ = [
@@ -162,7 +162,7 @@ class SweepSpec:
         """SHA-256 of everything that determines the results (base config, plan, metrics)."""
         text = json.dumps(
             {
-                "base": dump_config(self.base),
+                "base": results_key(self.base),
                 "parameters": [dataclasses.asdict(p) for p in self.parameters],
                 "design": self.design,
                 "samples": self.samples,

@@ -380,7 +380,8 @@ class BatchEvaluator:
     def prefetch(self, X: Any) -> None:
         """Compute the rows of ``X`` now, in one parallel batch, for a solver that will ask for
         some of them one at a time (the pattern search's two directions along a coordinate).
-        No history row: a point counts as evaluated when the solver asks for it. Computed only
+        No history row: a point counts as evaluated when the solver asks for it (the checkpoint
+        log holds every computed point, so a resumed run answers it from there). Computed only
         with a parallel executor (serially, the look-ahead would only add evaluations)."""
         if self.executor.workers < 2:
             return

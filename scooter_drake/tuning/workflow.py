@@ -4,7 +4,13 @@ import dataclasses
 import time
 from pathlib import Path
 
-from scooter_drake.config import SimulationConfig, dump_config, load_config, model_directory
+from scooter_drake.config import (
+    SimulationConfig,
+    dump_config,
+    load_config,
+    model_directory,
+    results_key,
+)
 from scooter_drake.effects import load_checked_config
 from scooter_drake.evaluation.cost import DEFAULT_SIGNALS, DEFAULT_WINDOW_S
 from scooter_drake.evaluation.prepared import prepare_run
@@ -84,7 +90,7 @@ def problem_fingerprint(objective: BrakingObjective) -> str:
     import pandas as pd
 
     digest = hashlib.sha256()
-    digest.update(dump_config(objective.base_config).encode())
+    digest.update(results_key(objective.base_config).encode())
     digest.update(json.dumps(objective.parameters.to_dict(), sort_keys=True).encode())
     digest.update(repr((objective.signals, float(objective.window_s).hex())).encode())
     digest.update(float(objective.lead_s).hex().encode())
