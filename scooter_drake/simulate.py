@@ -235,19 +235,11 @@ class CheckpointedRun:
             return simulate(config)
         time_s, groups = earlier[-1]
         built = MakeScooterDiagram(config)
-        context = built.diagram.CreateDefaultContext()
-        if [len(g) for g in groups] != [
-            context.get_discrete_state(i).size() for i in range(context.num_discrete_state_groups())
-        ]:
-            return simulate(config)  # another diagram (an effect's state): no restart
-        context.SetTime(time_s)
-        for i, values in enumerate(groups):
-            context.get_mutable_discrete_state(i).SetFromVector(values)
-        run(built, context, config.maneuver.duration_s)
-        after = to_dataframe(built, context, measure=False)
+        saved = SavedState(time_s, groups, config_key="")  # restored as simulate_from does
+        after = simulate_from(config, saved, strict=False, built=built, measure=False)
         # The sample at the restart is this run's: a restarted discrete plant reports another
-        # acceleration there (measured, see simulate_from), while its state, hence every later
-        # sample, is the same.
+        # acceleration there (see simulate_from), while its state, hence every later sample, is
+        # the same.
         before = self.raw[self.raw["time_s"] <= time_s + 1e-9]
         after = after[after["time_s"] > time_s + 1e-9]
         frame = pd.concat([before, after], ignore_index=True)
@@ -262,11 +254,7 @@ def simulate_checkpointed(config: SimulationConfig) -> CheckpointedRun:
     checkpoints = []
 
     def keep(context) -> None:
-        groups = [
-            np.array(context.get_discrete_state(i).value(), copy=True)
-            for i in range(context.num_discrete_state_groups())
-        ]
-        checkpoints.append((context.get_time(), groups))
+        checkpoints.append((context.get_time(), _discrete_groups(context)))
 
     run(built, context, config.maneuver.duration_s, on_chunk=keep)
     raw = to_dataframe(built, context, measure=False)
@@ -320,12 +308,17 @@ def cruise_key(config: SimulationConfig) -> str:
     return results_key(neutral)
 
 
-def save_state(built: ScooterDiagram, context, config: SimulationConfig) -> SavedState:
-    """Snapshot ``context`` of ``built``."""
-    groups = [
+def _discrete_groups(context) -> list:
+    """Copies of every discrete state group of ``context``."""
+    return [
         np.array(context.get_discrete_state(i).value(), copy=True)
         for i in range(context.num_discrete_state_groups())
     ]
+
+
+def save_state(built: ScooterDiagram, context, config: SimulationConfig) -> SavedState:
+    """Snapshot ``context`` of ``built``."""
+    groups = _discrete_groups(context)
     plant_context = built.plant.GetMyContextFromRoot(context)
     plant_state = np.array(built.plant.GetPositionsAndVelocities(plant_context), copy=True)
     by_system = _groups_by_system(built.diagram, context)
@@ -355,11 +348,13 @@ def simulate_from(
     meshcat=None,
     strict: bool = True,
     built: ScooterDiagram | None = None,
+    measure: bool = True,
 ) -> pd.DataFrame:
     """Continue from ``saved`` to ``end_time_s`` (default: end of the maneuver).
 
     ``built``: a diagram of ``config`` to simulate on instead of building one (a new context is
-    created on it; e.g. ``diagram.with_rider_gains`` in a tuning).
+    created on it; e.g. ``diagram.with_rider_gains`` in a tuning). ``measure``: the effects'
+    sensor hooks applied (:func:`to_dataframe`).
 
     ``config`` may differ from the one the state was made with only in what acts after the
     snapshot (braking level, braking duration); otherwise the restart would silently mix two
@@ -406,4 +401,4 @@ def simulate_from(
         raise ValueError("saved state does not match this diagram's discrete state groups")
     end = config.maneuver.duration_s if end_time_s is None else end_time_s
     run(built, context, end)
-    return to_dataframe(built, context)
+    return to_dataframe(built, context, measure=measure)

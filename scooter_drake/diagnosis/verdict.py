@@ -138,20 +138,22 @@ def _record_frame(job):
 
     config, run, factor, until_onset = job
     removed = config.maneuver.standstill_s - min(config.maneuver.standstill_s, RECORD_STANDSTILL_S)
-    t_b = float(run.t_brake_s)
+
+    def rematched(frame) -> SimulationConfig:  # the cut-off that gives the run's cruise speed
+        ratio = speed_ratio(
+            frame.assign(**{TIME: frame[TIME] + removed}), float(run.t_brake_s), run
+        )
+        return record_config(config, run, factor * ratio, until_onset)
+
     try:
         first_config = record_config(config, run, factor, until_onset)
         if factor is None:
             frame = simulate(first_config)
         elif not config.numerics.reuse_between_runs:  # the old path: both runs from rest
-            frame = simulate(first_config)
-            factor *= speed_ratio(frame.assign(**{TIME: frame[TIME] + removed}), t_b, run)
-            frame = simulate(record_config(config, run, factor, until_onset))
+            frame = simulate(rematched(simulate(first_config)))
         else:
             first = simulate_checkpointed(first_config)
-            shifted = first.frame.assign(**{TIME: first.frame[TIME] + removed})
-            factor *= speed_ratio(shifted, t_b, run)
-            second_config = record_config(config, run, factor, until_onset)
+            second_config = rematched(first.frame)
             # the two runs differ in the motor cut-off only: the same until the speed nears it
             frame = first.rerun(
                 second_config, same_drive_until(first.raw, first_config, second_config)

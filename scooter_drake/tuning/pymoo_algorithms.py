@@ -199,7 +199,7 @@ def speculative_exploration_move(problem, center, sign, delta, rho, order):
     """pymoo 0.6.2's ``exploration_move`` (the same points, in the same order, the same
     decisions) with both directions along each coordinate computed at once: before the step
     +delta is asked for, the steps +delta and -delta from the same centre go to the executor as
-    one batch (``problem.evaluator.prefetch``), so that with two workers the -delta step, asked
+    one batch (``problem.prefetch``), so that with two workers the -delta step, asked
     for when +delta does not improve (the usual case near the optimum), costs no wall time.
     Written here because pymoo's function evaluates one point at a time and has no hook for a
     look-ahead. ``order``: the coordinates' order (pymoo draws it from the random state first).
