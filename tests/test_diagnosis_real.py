@@ -152,24 +152,11 @@ def test_structurally_different_rider_truth_claims_no_library_effect(tmp_path_fa
 
 LUMBAR_BRAKE_OPEN = pytest.mark.xfail(
     strict=True,
-    reason="issue 15, open (session 10): under the compliant-lumbar rider a brake lag of "
-    "40 + 80 ms is fitted as 9.7 + 98 ms (fit error -96 %, delta BIC -32 on the braking "
-    "window), and road friction 0.965 (-2.2 %, delta BIC -81 on the record through the "
-    "braking, many more samples) ranks above it: the ranking compares delta BIC of fits on "
-    "different samples; 'partly explained by road_friction', 29.6 -> 29.4 x the floor; "
-    "docs/results/diagnosis-proofs.md",
-)
-
-
-LUMBAR_DRAG_OPEN = pytest.mark.xfail(
-    strict=True,
-    reason="issue 15, open (session 10): under the compliant-lumbar rider the drag area is "
-    "fitted right (0.6256 m^2, +4 %, significant and held out) but rejected 'of another "
-    "form': the braking law of the residual force is 1 + brake + slip_front*Fz_front (the "
-    "rider's own motion), and the law of drag's form (1 + v^2) fits it worse by delta BIC "
-    "308; tried: the form tested on the law in the acceleration (it read a viscous force as "
-    "v^2 there) and drag's term added beside the braking law (gained less than 10): "
-    "docs/results/diagnosis-proofs.md",
+    reason="issue 15, open (session 12): under the compliant-lumbar rider a brake lag of "
+    "40 + 80 ms is named ('partly explained by brake_actuation', 29.6 -> 13.7 x the floor, "
+    "a_x in the braking) but split 9.7 + 98 ms: the total delay within 10 %, the dead time "
+    "76 % short (why is not measured; the rider's own motion in the first 0.1 s of braking, "
+    "which the rigid rider lacks, is the likely confounder): docs/results/diagnosis-proofs.md",
 )
 
 
@@ -177,12 +164,13 @@ LUMBAR_DRAG_OPEN = pytest.mark.xfail(
 @pytest.mark.parametrize(
     "name",
     [
-        pytest.param("drag", marks=LUMBAR_DRAG_OPEN),
+        "drag",
         pytest.param("brake", marks=LUMBAR_BRAKE_OPEN),
     ],
 )
 def test_library_effect_found_under_a_structurally_different_rider_truth(tmp_path_factory, name):
-    """The same rider truth with a library effect injected: found, sized within 20 %."""
+    """The same rider truth with a library effect injected: found, sized within 20 %, and the
+    record not called explained (the rider's own motion is no library effect)."""
     truth = lumbar_rider_truth(**LIBRARY_CASES[name])
     diagnosis = run_diagnosis(
         tmp_path_factory, truth, signals=VEHICLE_SIGNALS, label="lumbar rider "
@@ -192,3 +180,4 @@ def test_library_effect_found_under_a_structurally_different_rider_truth(tmp_pat
     for parameter, injected in LIBRARY_CASES[name][effect].items():
         fitted = diagnosis.augmented.effects[effect][parameter]
         assert fitted == pytest.approx(injected, rel=0.20), (parameter, fitted)
+    assert diagnosis.verdict == "partly_explained", diagnosis.record_after

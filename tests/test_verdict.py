@@ -212,3 +212,22 @@ def test_the_model_follows_the_signals_present():
     assert model.model.rider == "anatomical" and "gyro_trunk_y_radps" in why
     given = choose_model([body], model)
     assert given[0] is model and "given" in given[1]
+
+
+def test_a_partly_explained_report_says_its_sizes_are_conditional_on_the_model():
+    """A model still far above its floor misses an effect; the sizes fitted beside it are
+    biased by it (Brynjarsdottir & O'Hagan 2014), and the report's opening must say so, as it
+    must name the effect chosen, the remaining residual and where it is."""
+    from scooter_drake.config import SimulationConfig
+    from scooter_drake.diagnosis.report import Diagnosis
+    from scooter_drake.diagnosis.report_writer import _verdict_lines
+
+    d = Diagnosis(
+        table=pd.DataFrame(), chosen=("brake_actuation",), augmented=SimulationConfig(),
+        before={}, after={}, residual_summary=None, sparse_terms=None, wall_time_s=0.0,
+        verdict="partly_explained", remaining_over_floor=13.7, worst=("ax_deck_mps2", "braking"),
+    )  # fmt: skip
+    opening = _verdict_lines(d)[2]
+    assert opening.startswith("**Verdict: partly explained.** brake_actuation")
+    assert "13.7 x its floor (ax_deck_mps2 in the braking)" in opening
+    assert "not as measurements" in opening

@@ -306,6 +306,16 @@ def candidate_table(results, base_scores: dict):
     residual: under the hypothesis that the candidate is the true model its residual is the
     noise, whose autocorrelation sets N_eff. (The base residual's autocorrelation is that of the
     very structure the effect explains, and would make every effect look insignificant.)
+
+    The rank is by ``delta BIC per sample`` (the delta BIC over the N samples it is taken on),
+    not by delta BIC: the candidates are fitted on different samples (:func:`fit_mode`: the
+    braking window, the record to the onset, the record through the braking), and a delta BIC
+    grows with the samples it is taken on, so a road friction level that removed 2 % of the
+    residual of a long record outranked a brake lag that removed 96 % of the braking window's.
+    Per sample, it is a log-likelihood ratio per datum (the rate at which evidence accrues,
+    its expectation the Kullback-Leibler rate), comparable across samples of any length. Within
+    one fit mode N is the same for every candidate and the order is the delta BIC's. Whether a
+    candidate is significant is still its delta BIC's (and the held-out test's).
     """
     rows = []
     for r in results:
@@ -323,6 +333,7 @@ def candidate_table(results, base_scores: dict):
             "fit RSS_w/N": r.fit.rss_w / r.fit.n,
             "fit error drop [%]": 100 * (1 - r.fit.rss_w / base_fit.rss_w),
             "delta BIC": bic - bic_base,
+            "delta BIC per sample": (bic - bic_base) / r.fit.n,
             "evaluations": r.evaluations,
         }
         if base_held is not None and r.held_out is not None:
@@ -342,7 +353,8 @@ def candidate_table(results, base_scores: dict):
             or (row["delta BIC"] < 0.0 and row["fit error drop [%]"] >= ENTRY_DROP_PERCENT)
         )
         rows.append(row)
-    table = pd.DataFrame(rows).sort_values("delta BIC").reset_index(drop=True)
+    table = pd.DataFrame(rows).sort_values(["delta BIC per sample", "delta BIC"])
+    table = table.reset_index(drop=True)
     table.index = table.index + 1
     table.index.name = "rank"
     return table

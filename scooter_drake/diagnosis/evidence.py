@@ -15,7 +15,18 @@ none of them (other than a constant), and the law made of the effect's terms (an
 constant, when it has one: a sensor bias or a lever-level offset of the run) fits the
 residual worse by more than ``LAW_BIC_THRESHOLD`` in BIC. A viscous force -3 v outside the
 library was fitted as a drag area of 0.95 m^2, significant, plausible and refuting no phase;
-its law is ``v``, and ``v^2`` fits the residual clearly worse. Rolling resistance declares no
+its law is ``v``, and ``v^2`` fits the residual clearly worse.
+
+The form alone assumes one missing effect: that the braking law is the effect's force. Under a
+structurally different truth the braking residual is mostly another fault's (the compliant
+lumbar rider's own motion: ``1 + brake + slip_front*Fz_front``), and a right drag area fitted
+on the record before the onset (0.6256 m^2 for 0.6) was rejected because its 17 N at cruise
+are not what that law is made of. So an effect whose force is declared by its size
+(``Effect.force_law_coefficients``) is rejected only when, in addition, its force at the fitted
+size makes the law's fit of the residual worse by more than ``LAW_BIC_THRESHOLD``
+(:meth:`~scooter_drake.diagnosis.laws.ResidualLaw.fixed_force_gap`): the viscous force's
+``v`` law cannot absorb a 0.95 m^2 drag's ``v^2`` taken off it, while a drag that is there
+only leaves the rest of the law once it is taken off. Rolling resistance declares no
 form: a constant in the law also stands for the runs' sensor biases and lever levels, and
 under scatter the law of an injected rolling resistance came out ``v``.
 """
@@ -53,6 +64,17 @@ def with_values(config: SimulationConfig, result) -> SimulationConfig:
     return out
 
 
+def _effect_values(name: str, result) -> dict:
+    """The fitted parameter values of effect ``name`` in ``result`` (empty without one)."""
+    if result is None:
+        return {}
+    return {
+        n.split(".", 1)[1]: float(v)
+        for n, v in zip(result.names, result.x, strict=True)
+        if n.split(".", 1)[0] == name
+    }
+
+
 @dataclasses.dataclass
 class Evidence:
     """Floors, the current model's whole-record residuals, and the candidates rejected."""
@@ -66,6 +88,7 @@ class Evidence:
     rejected: list = dataclasses.field(default_factory=list)  # dicts, see :meth:`check`
     executor: object = None  # the runs' simulations run in parallel on it (None: in process)
     force_law: object = None  # laws.ResidualLaw of the base model's residual force (or None)
+    notes: list = dataclasses.field(default_factory=list)  # form tests passed at the size
 
     @classmethod
     def of(cls, model: SimulationConfig, runs, signals, noise, speed_factor, executor=None):
@@ -89,7 +112,7 @@ class Evidence:
                 {"effect": name, "reason": "implausible", "detail": "; ".join(implausible)}
             )
             return None
-        conflict = self.form_conflict(name)
+        conflict = self.form_conflict(name, result)
         if conflict:
             self.rejected.append({"effect": name, "reason": "of another form", "detail": conflict})
             return None
@@ -125,10 +148,13 @@ class Evidence:
             f"{after:.2f} x its floor); at least {100 * MIN_EXPLAINED_FRACTION:.0f} % needed"
         )
 
-    def form_conflict(self, name: str) -> str | None:
+    def form_conflict(self, name: str, result=None) -> str | None:
         """Why effect ``name``'s force does not have the form of :attr:`force_law` (None: it
-        has, it declares no form, or there is no significant law); module docstring."""
-        law, form = self.force_law, registry()[name].force_law_terms
+        has, it declares no form, there is no significant law, or the effect's force at its
+        fitted size in ``result`` (a CandidateResult) leaves the law's fit as good as it was);
+        module docstring."""
+        effect = registry()[name]
+        law, form = self.force_law, effect.force_law_terms
         if law is None or not form or not law.significant:
             return None
         if (set(form) - {"1"}) & set(law.terms):  # the law holds the form (and more)
@@ -141,11 +167,20 @@ class Evidence:
         gap = law.form_gap(tested)  # inf: the form was not tried, no evidence against it
         if not math.isfinite(gap) or gap <= LAW_BIC_THRESHOLD:
             return None
-        return (
+        values = _effect_values(name, result)
+        worse = law.fixed_force_gap(effect.force_law_coefficients(values)) if values else math.inf
+        text = (
             f"the base model's residual force follows {' + '.join(law.terms)} in the braking "
             f"phase; a law of {name}'s form ({' + '.join(tested)}) fits it worse by delta BIC "
             f"{gap:.0f}"
         )
+        if worse <= LAW_BIC_THRESHOLD:  # its force at its size agrees with the braking law
+            kept = f"{name} kept by the form test at its fitted size: {text}, but its force"
+            self.notes.append(f"{kept} taken off the residual changes that fit by {worse:.0f}")
+            return None
+        if math.isfinite(worse):
+            text += f", and its force at its fitted size worsens that law by {worse:.0f}"
+        return text
 
     def verdict(self, chosen, final: SimulationConfig):
         """(verdict, adequate, remaining over floor, worst signal, worst phase, final table)."""

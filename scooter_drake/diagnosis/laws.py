@@ -125,6 +125,10 @@ class ResidualLaw:
     subsets: pd.DataFrame
     selection: str = ""
     speed: str = "simulated"  # the terms' speed: simulated | measured | mixed (some runs each)
+    n_eff: float = math.nan  # effective samples of the pooled residual (its BIC's)
+    # the pooled samples and the whole term library, kept for :meth:`fixed_force_gap`
+    pool: object = dataclasses.field(default=None, repr=False, compare=False)
+    library_terms: tuple = ()
 
     @property
     def significant(self) -> bool:
@@ -141,6 +145,27 @@ class ResidualLaw:
         if not same.any():
             return math.inf
         return float(self.subsets.loc[same, "delta_bic"].iloc[0]) - self.delta_bic
+
+    def fixed_force_gap(self, coefficients: dict) -> float:
+        """How much worse (delta BIC, the law's effective samples) the selected law fits the
+        residual once a force of the library's terms with these fixed ``coefficients`` (term
+        -> target unit per term unit) is added to the model, i.e. taken off the residual.
+
+        Nothing is fitted to the force: it is an effect at the size fitted elsewhere (a drag
+        area fitted on the record before the onset), tested against this phase's equation
+        error. inf when the samples are not kept or a term is not in the library (no test).
+        """
+        if self.pool is None or not coefficients:
+            return math.inf
+        if any(t not in self.library_terms for t in coefficients):
+            return math.inf
+        pool, index = self.pool, self.library_terms.index
+        force = pool.X[:, [index(t) for t in coefficients]] @ np.array(list(coefficients.values()))
+        cols = [index(t) for t in self.terms]
+        rss = float(np.sum(pool.fit(cols)[1] ** 2))
+        shifted = _Pool(pool.y - force, pool.X, pool.bounds)
+        rss_shifted = float(np.sum(shifted.fit(cols)[1] ** 2))
+        return self.n_eff * math.log(max(rss_shifted, 1e-300) / max(rss, 1e-300))
 
     def describe(self) -> str:
         where = f"{self.window}, {self.n_runs} runs pooled, {self.n} samples"
@@ -400,6 +425,8 @@ def best_subset_residual_law(
         window=_window_text(window, speed, max_speed_mismatch),
         selection="one-standard-error rule on the leave-one-run-out error",
         speed=speed,
+        pool=pool,
+        library_terms=terms,
         **law,
     )
 
@@ -424,6 +451,7 @@ def _select_law(pool: _Pool, terms: tuple, max_terms: int) -> dict:
         "empty_rmse": float(np.sqrt(np.mean(y**2))),
         "n": n,
         "n_runs": pool.n_runs,
+        "n_eff": n_eff,
         "subsets": table.drop(columns=["cols", "beta"]),
     }
 

@@ -79,6 +79,7 @@ class Diagnosis:
     record_before: pd.DataFrame | None = None  # whole-record residuals per signal and phase
     record_after: pd.DataFrame | None = None
     rejected: list = dataclasses.field(default_factory=list)  # refuted / implausible candidates
+    notes: list = dataclasses.field(default_factory=list)  # checks passed narrowly (Evidence)
     model_choice: str = ""  # which model was diagnosed, and why
     law_loop: object = None  # LawLoopResult: the force law fitted in closed loop (or None)
     joint_fit: object = None  # ResidualScore of the chosen effects on the fitting runs
@@ -442,6 +443,7 @@ def _diagnosis_of(selection: _Selection, campaign: _Campaign, evidence, before, 
         record_before=evidence.before,
         record_after=after_table,
         rejected=evidence.rejected,
+        notes=list(evidence.notes),
         joint_fit=selection.joint.fit if chosen and selection.joint is not None else None,
     )
 

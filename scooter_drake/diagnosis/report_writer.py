@@ -143,7 +143,8 @@ def _number(value) -> float | None:
 def verdict_record(d: Diagnosis, errors: pd.DataFrame) -> dict:
     """The machine-readable verdict (``verdict.json``): verdict, adequacy, chosen effects with
     their fitted values, the remaining residual over its floor, the candidates rejected, the
-    residual laws and the Eq. 4-9 error before and after per level."""
+    notes of checks passed at a fitted size, the residual laws and the Eq. 4-9 error before and
+    after per level."""
     chosen = [
         {"effect": name, "parameters": {k: float(v) for k, v in d.augmented.effects[name].items()}}
         for name in d.chosen
@@ -172,6 +173,7 @@ def verdict_record(d: Diagnosis, errors: pd.DataFrame) -> dict:
         "worst_signal": d.worst[0],
         "worst_phase": d.worst[1],
         "rejected": list(d.rejected),
+        "notes": list(d.notes),
         "laws": laws,
         "error_by_level": error,
         "model": d.model_choice,
@@ -212,7 +214,10 @@ def _verdict_lines(d: Diagnosis) -> list[str]:
         text = (
             f"**Verdict: partly explained.** {chosen} explains part of the residual, but the "
             f"augmented model is still {ratio:.1f} x its floor ({where}): an effect outside "
-            "the library remains."
+            "the library remains. Its fitted values are those of a model that still misses "
+            "that effect, which biases them beyond their stated uncertainty (calibration "
+            "without the discrepancy, Brynjarsdottir & O'Hagan 2014): read them as sizes "
+            "under this model, not as measurements."
         )
     elif d.adequate:
         text = (
@@ -257,7 +262,8 @@ def _verdict_lines(d: Diagnosis) -> list[str]:
         lines += [f"No law closes the loop: {d.law_loop_note}.", ""]
     for r in d.rejected:
         lines.append(f"- {r['effect']} rejected, {r['reason']}: {r['detail']}.")
-    if d.rejected:
+    lines += [f"- {note}." for note in d.notes]
+    if d.rejected or d.notes:
         lines.append("")
     if d.record_after is not None and not d.adequate:
         above = d.record_after[(d.record_after.ratio > ADEQUATE_RATIO)]
@@ -311,7 +317,9 @@ def _candidate_lines(d: Diagnosis) -> list[str]:
         "## Candidates (fitted with the rider gains held at the model's values)",
         "",
         "Significant: delta BIC < -10 on the fitting runs and held-out delta (log-likelihood "
-        "ratio on the held-out runs, parameters frozen) < -2.",
+        "ratio on the held-out runs, parameters frozen) < -2. Ranked by delta BIC per "
+        "sample: the candidates are fitted on different samples (the braking window, the "
+        "record to the onset or through the braking), and a delta BIC grows with its samples.",
         "",
     ]
     entered = d.entered or d.chosen

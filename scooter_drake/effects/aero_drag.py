@@ -60,6 +60,10 @@ class AeroDrag(Effect):
     )
     signals = ("ax_deck_mps2", "omega_front_radps", "omega_rear_radps")
 
+    @classmethod
+    def force_law_coefficients(cls, values: dict) -> dict[str, float]:
+        return {"v^2": -0.5 * AIR_DENSITY_KGPM3 * float(values["cda_m2"])}
+
     def spatial_forces(self, build, values):
         if values["cda_m2"] == 0.0:
             return []

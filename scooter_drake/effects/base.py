@@ -98,6 +98,13 @@ class Effect:
     # reflex): a built diagram then cannot take new gains (diagram.with_rider_gains).
     reads_rider_gains: ClassVar[bool] = False
 
+    @classmethod
+    def force_law_coefficients(cls, values: dict) -> dict[str, float]:
+        """The coefficients of :attr:`force_law_terms` at the parameter ``values`` [N per term
+        unit] (the force the effect adds, as the residual force law counts it); empty: the
+        effect's size is not tested against the law (only its form)."""
+        return {}
+
     def configure(self, config, values: dict):
         return config
 
