@@ -155,8 +155,9 @@ LUMBAR_BRAKE_OPEN = pytest.mark.xfail(
     reason="issue 15, open (session 12): under the compliant-lumbar rider a brake lag of "
     "40 + 80 ms is named ('partly explained by brake_actuation', 29.6 -> 13.7 x the floor, "
     "a_x in the braking) but split 9.7 + 98 ms: the total delay within 10 %, the dead time "
-    "76 % short (why is not measured; the rider's own motion in the first 0.1 s of braking, "
-    "which the rigid rider lacks, is the likely confounder): docs/results/diagnosis-proofs.md",
+    "76 % short. Fitted on the wheel speeds alone (same campaign, by hand) it is 48.8 + 77.8 "
+    "ms, on a_x alone 0 + 118 ms (not significant): the deck accelerometer, which also reads "
+    "the rider's own motion, pulls the split: docs/results/diagnosis-proofs.md",
 )
 
 

@@ -45,7 +45,7 @@ from scooter_drake.evaluation.prepared import prepare_run
 from scooter_drake.evaluation.validation import compare, simulate_levels
 from scooter_drake.parameters import ParameterSet
 from scooter_drake.runs import read_dataset
-from scooter_drake.schema import level_name
+from scooter_drake.schema import BODY_SIGNALS, level_name
 
 COST_SIGNALS = (
     "ax_deck_mps2",
@@ -195,12 +195,34 @@ class _Campaign:
     noise: NoiseFloor
     measured_onsets: bool
     speed_factor: dict | None  # run_id -> measured / model cruise speed (match_speeds)
+    # the paper's Eq. 4-9 signals of the error before and after: those diagnosed, else those
+    # every run holds (a diagnosis on the wheel speeds alone still reports the paper's error)
+    paper_signals: list = dataclasses.field(default_factory=list)
+
+
+def _paper_signals(raw, present, model: SimulationConfig) -> list:
+    """The Eq. 4-9 signals the error before and after is given on (see :class:`_Campaign`):
+    the diagnosed ones, else those every run holds and the model simulates (the lumped rider
+    has no body gyros)."""
+    diagnosed = [s for s in COST_SIGNALS if s in present]
+    held = [s for s in COST_SIGNALS if all(s in r.data for r in raw)]
+    if model.model.rider == "lumped":
+        held = [s for s in held if s not in BODY_SIGNALS]
+    if not (diagnosed or held):
+        raise ValueError(
+            f"none of the paper's Eq. 4-9 signals {list(COST_SIGNALS)} is both a column of "
+            "every run and simulated by the model: the error before and after cannot be given"
+        )
+    return diagnosed or held
 
 
 def _prepare_campaign(raw, model, signals, fit_levels, onset, match_speeds) -> _Campaign:
     """Prepare the runs as read, split them, align detected onsets, match cruise speeds."""
     measured_onsets = _onsets_measured(raw, onset)
     present = [s for s in signals if all(s in r.data for r in raw)]
+    if not present:
+        raise ValueError(f"none of the signals {list(signals)} is a column of every run")
+    paper_signals = _paper_signals(raw, present, model)
     runs = [
         prepare_run(r, present, body_cutoff_hz=None, onset_from_metadata=measured_onsets)
         for r in raw
@@ -216,7 +238,9 @@ def _prepare_campaign(raw, model, signals, fit_levels, onset, match_speeds) -> _
         matcher = EffectModel(model, (), None, tuple(fit), noise, tuple(present))
         matcher.match_speeds(runs)
         speed_factor = dict(matcher.speed_factor)
-    return _Campaign(raw, runs, fit, held, present, noise, measured_onsets, speed_factor)
+    return _Campaign(
+        raw, runs, fit, held, present, noise, measured_onsets, speed_factor, paper_signals
+    )
 
 
 @dataclasses.dataclass
@@ -318,7 +342,7 @@ def _before_after(model, selection: _Selection, campaign: _Campaign):
     Returns (filtered runs, compared signals, base model's tables, augmented model's tables);
     without a chosen effect the augmented model's tables are the base model's.
     """
-    cost_signals = [s for s in COST_SIGNALS if s in campaign.signals]
+    cost_signals = campaign.paper_signals
     paper_runs = [  # filtered, as the paper compares
         prepare_run(r, cost_signals, onset_from_metadata=campaign.measured_onsets)
         for r in campaign.raw
