@@ -42,6 +42,7 @@ import numpy as np
 import pandas as pd
 
 from scooter_drake.config import SimulationConfig
+from scooter_drake.diagnosis import identifiability
 from scooter_drake.diagnosis.effect_model import (  # noqa: F401 (re-exported)
     DEFAULT_SIGNALS,
     EffectModel,
@@ -96,30 +97,16 @@ class CandidateResult:
     held_out: ResidualScore | None
     evaluations: int
     wall_time_s: float
-    uncertainty: np.ndarray  # 1-sigma from the curvature of the fit objective (nan if unknown)
+    uncertainty: np.ndarray  # marginal 1-sigma (identifiability.covariance; nan if unknown)
     record: bool = False  # fitted and scored on the whole record (else the braking window)
     through_braking: bool = False  # ... the record through the braking (EffectModel)
+    covariance: np.ndarray | None = None  # of the parameters (None: the Hessian not definite)
 
-
-def _uncertainty(model: EffectModel, x, base_value, n_eff) -> np.ndarray:
-    """1-sigma of each parameter from a finite-difference curvature of the objective J / N.
-
-    -2 ln L = (N_eff / N) J rises by 1 at 1 sigma: near the optimum J / N ~ f0 + curv (x - x*)^2
-    / 2, so var = 2 / (N_eff curv) (profile-free, one parameter at a time).
-    """
-    sigma = np.full(len(x), np.nan)
-    for i, p in enumerate(model.parameters):
-        h = 0.05 * (p.upper - p.lower)
-        lo, hi = max(p.lower, x[i] - h), min(p.upper, x[i] + h)
-        if hi - lo < 1e-12:
-            continue
-        xl, xh = x.copy(), x.copy()
-        xl[i], xh[i] = lo, hi
-        f0, fl, fh = base_value, model(xl), model(xh)
-        curvature = (fl - 2 * f0 + fh) / (0.5 * (hi - lo)) ** 2
-        if curvature > 0:
-            sigma[i] = math.sqrt(2.0 / (n_eff * curvature))
-    return sigma
+    def identification_notes(self) -> list:
+        """Pairs of parameters the data do not fix separately (identifiability module)."""
+        return identifiability.identification_notes(
+            self.name, self.names, self.units, self.x, self.covariance
+        )
 
 
 def fit_candidate(model: EffectModel, held_out_runs=(), *, max_evaluations: int = 40):
@@ -145,7 +132,8 @@ def fit_candidate(model: EffectModel, held_out_runs=(), *, max_evaluations: int 
     x = np.asarray(result.x, dtype=float)
     fit = model.score_at(x)
     held = model.score_at(x, held_out_runs) if held_out_runs else None
-    sigma = _uncertainty(model, x, fit.objective, fit.n_eff)
+    h = identifiability.hessian(model, model.parameters, x, fit.objective)
+    sigma, c = identifiability.covariance(h, fit.n_eff)
     return CandidateResult(
         name="+".join(model.effect_names),
         x=x,
@@ -158,6 +146,7 @@ def fit_candidate(model: EffectModel, held_out_runs=(), *, max_evaluations: int 
         uncertainty=sigma,
         record=bool(model.record),
         through_braking=bool(model.through_braking),
+        covariance=c,
     )
 
 

@@ -198,16 +198,21 @@ class _Campaign:
     # the paper's Eq. 4-9 signals of the error before and after: those diagnosed, else those
     # every run holds (a diagnosis on the wheel speeds alone still reports the paper's error)
     paper_signals: list = dataclasses.field(default_factory=list)
+    unsimulated: list = dataclasses.field(default_factory=list)  # held, not simulated: left out
+
+
+def _simulated(signals, model: SimulationConfig) -> list:
+    """The ``signals`` the model simulates (the lumped rider has no body gyros)."""
+    if model.model.rider == "lumped":
+        return [s for s in signals if s not in BODY_SIGNALS]
+    return list(signals)
 
 
 def _paper_signals(raw, present, model: SimulationConfig) -> list:
     """The Eq. 4-9 signals the error before and after is given on (see :class:`_Campaign`):
-    the diagnosed ones, else those every run holds and the model simulates (the lumped rider
-    has no body gyros)."""
+    the diagnosed ones, else those every run holds and the model simulates."""
     diagnosed = [s for s in COST_SIGNALS if s in present]
-    held = [s for s in COST_SIGNALS if all(s in r.data for r in raw)]
-    if model.model.rider == "lumped":
-        held = [s for s in held if s not in BODY_SIGNALS]
+    held = _simulated([s for s in COST_SIGNALS if all(s in r.data for r in raw)], model)
     if not (diagnosed or held):
         raise ValueError(
             f"none of the paper's Eq. 4-9 signals {list(COST_SIGNALS)} is both a column of "
@@ -216,12 +221,28 @@ def _paper_signals(raw, present, model: SimulationConfig) -> list:
     return diagnosed or held
 
 
+def _left_out(campaign: _Campaign, model: SimulationConfig) -> str:
+    """The report's words on the signals the data hold and the model does not simulate."""
+    if not campaign.unsimulated:
+        return ""
+    return (
+        f"; the signals it does not simulate ({', '.join(campaign.unsimulated)}) are not "
+        f"diagnosed (the {model.model.rider} rider has none)"
+    )
+
+
 def _prepare_campaign(raw, model, signals, fit_levels, onset, match_speeds) -> _Campaign:
     """Prepare the runs as read, split them, align detected onsets, match cruise speeds."""
     measured_onsets = _onsets_measured(raw, onset)
-    present = [s for s in signals if all(s in r.data for r in raw)]
-    if not present:
+    columns = [s for s in signals if all(s in r.data for r in raw)]
+    if not columns:
         raise ValueError(f"none of the signals {list(signals)} is a column of every run")
+    present = _simulated(columns, model)  # a signal the model lacks cannot be compared
+    if not present:
+        raise ValueError(
+            f"none of the signals {columns} that every run holds is simulated by the "
+            f"{model.model.rider} rider model: nothing to diagnose"
+        )
     paper_signals = _paper_signals(raw, present, model)
     runs = [
         prepare_run(r, present, body_cutoff_hz=None, onset_from_metadata=measured_onsets)
@@ -239,8 +260,9 @@ def _prepare_campaign(raw, model, signals, fit_levels, onset, match_speeds) -> _
         matcher.match_speeds(runs)
         speed_factor = dict(matcher.speed_factor)
     return _Campaign(
-        raw, runs, fit, held, present, noise, measured_onsets, speed_factor, paper_signals
-    )
+        raw, runs, fit, held, present, noise, measured_onsets, speed_factor, paper_signals,
+        [s for s in columns if s not in present],
+    )  # fmt: skip
 
 
 @dataclasses.dataclass
@@ -423,7 +445,7 @@ def diagnose(
         diagnosis.law_loop, diagnosis.law_loop_note = _close_force_law(
             model, diagnosis, campaign, max_evaluations
         )
-    diagnosis.model_choice = model_choice
+    diagnosis.model_choice = model_choice + _left_out(campaign, model)
     diagnosis.wall_time_s = time.perf_counter() - start
     base_fit, base_held = selection.scores[WINDOW]  # the braking window's
     fit, held = campaign.fit, campaign.held
@@ -467,9 +489,16 @@ def _diagnosis_of(selection: _Selection, campaign: _Campaign, evidence, before, 
         record_before=evidence.before,
         record_after=after_table,
         rejected=evidence.rejected,
-        notes=list(evidence.notes),
+        notes=list(evidence.notes) + _identification_notes(selection, chosen),
         joint_fit=selection.joint.fit if chosen and selection.joint is not None else None,
     )
+
+
+def _identification_notes(selection, chosen) -> list:
+    """Notes on the chosen effects' parameters that the data do not fix one by one."""
+    if not chosen or selection.joint is None:
+        return []
+    return selection.joint.identification_notes()
 
 
 def _close_force_law(model, diagnosis: Diagnosis, campaign: _Campaign, max_evaluations):
