@@ -152,13 +152,26 @@ def test_structurally_different_rider_truth_claims_no_library_effect(tmp_path_fa
 
 LUMBAR_BRAKE_OPEN = pytest.mark.xfail(
     strict=True,
-    reason="issue 15, open (session 12): under the compliant-lumbar rider a brake lag of "
+    reason="issue 15, open (session 13): under the compliant-lumbar rider a brake lag of "
     "40 + 80 ms is named ('partly explained by brake_actuation', 29.6 -> 13.7 x the floor, "
     "a_x in the braking) but split 9.7 + 98 ms: the total delay within 10 %, the dead time "
-    "76 % short. Fitted on the wheel speeds alone (same campaign, by hand) it is 48.8 + 77.8 "
-    "ms, on a_x alone 0 + 118 ms (not significant): the deck accelerometer, which also reads "
-    "the rider's own motion, pulls the split: docs/results/diagnosis-proofs.md",
+    "76 % short. The report says the sensors disagree (the wheel speeds alone give 48.8 + "
+    "77.8 ms, the deck accelerometer alone 57 + 99 ms, each rejecting the all-signal values; "
+    "the test below); the all-signal fit itself stops in a pocket of a rough objective "
+    "(from a coarse grid it reaches 61 + 68 ms, lower by 0.74 in J / N): no fit of this "
+    "model gets the split: docs/results/diagnosis-proofs.md",
 )
+_lumbar_cache = {}
+
+
+def lumbar_case(tmp_path_factory, name):
+    """The compliant-lumbar truth with ``LIBRARY_CASES[name]`` injected, diagnosed once."""
+    if name not in _lumbar_cache:
+        truth = lumbar_rider_truth(**LIBRARY_CASES[name])
+        _lumbar_cache[name] = run_diagnosis(
+            tmp_path_factory, truth, signals=VEHICLE_SIGNALS, label="lumbar rider "
+        )
+    return _lumbar_cache[name]
 
 
 @pytest.mark.slow
@@ -172,13 +185,22 @@ LUMBAR_BRAKE_OPEN = pytest.mark.xfail(
 def test_library_effect_found_under_a_structurally_different_rider_truth(tmp_path_factory, name):
     """The same rider truth with a library effect injected: found, sized within 20 %, and the
     record not called explained (the rider's own motion is no library effect)."""
-    truth = lumbar_rider_truth(**LIBRARY_CASES[name])
-    diagnosis = run_diagnosis(
-        tmp_path_factory, truth, signals=VEHICLE_SIGNALS, label="lumbar rider "
-    )
+    diagnosis = lumbar_case(tmp_path_factory, name)
     (effect,) = LIBRARY_CASES[name]
     assert diagnosis.chosen == (effect,), diagnosis.table
     for parameter, injected in LIBRARY_CASES[name][effect].items():
         fitted = diagnosis.augmented.effects[effect][parameter]
         assert fitted == pytest.approx(injected, rel=0.20), (parameter, fitted)
     assert diagnosis.verdict == "partly_explained", diagnosis.record_after
+
+
+@pytest.mark.slow
+def test_a_split_the_sensors_disagree_on_is_named(tmp_path_factory):
+    """The lumbar truth's brake lag, split wrongly on all signals: the report must not give the
+    split as a measurement. Refitted on each sensor alone, the wheel speeds (the brake's own
+    signature) reject the all-signal values, and the report and verdict.json say so."""
+    diagnosis = lumbar_case(tmp_path_factory, "brake")
+    assert diagnosis.chosen == ("brake_actuation",) and diagnosis.verdict == "partly_explained"
+    check = diagnosis.sensor_check.set_index("sensors")
+    assert check.loc["wheel speeds", "disagrees"], check
+    assert any("wheel speeds alone reject" in note for note in diagnosis.notes), diagnosis.notes

@@ -119,6 +119,7 @@ class EffectModel:
     # acts only after the onset, and a record cut there could not tell it is needed), or
     # when an effect declares it (Effect.fitted_through_braking: road friction)
     through_braking: bool | None = None
+    tails_nu: float | None = None  # Student-t cells of nu degrees of freedom (likelihood.t_cell_j)
 
     def __post_init__(self):
         self.speed_factor: dict = {}  # run_id -> measured / model cruise wheel speed (match_speeds)
@@ -209,7 +210,7 @@ class EffectModel:
         (through the braking or not)."""
         out = EffectModel(self.base, (), None, self.runs, self.noise, self.signals,
                           self.pre_s, self.post_s, self.settle_s, record,
-                          self.wheel_slopes, through_braking)  # fmt: skip
+                          self.wheel_slopes, through_braking, self.tails_nu)  # fmt: skip
         out.speed_factor = dict(self.speed_factor)
         return out
 
@@ -285,10 +286,11 @@ class EffectModel:
         if self.record:  # each run's record before its own onset (or through the braking)
             post_s = self.post_s if self.through_braking else 0.0
             return score(frames, runs, self.noise, None, self.signals, math.inf, post_s,
-                         self.cells, slopes=self.wheel_slopes)  # fmt: skip
+                         self.cells, slopes=self.wheel_slopes,
+                         tails_nu=self.tails_nu)  # fmt: skip
         return score(
             frames, runs, self.noise, self.base.maneuver.t_brake_s, self.signals,
-            self.pre_s, self.post_s, self.cells,
+            self.pre_s, self.post_s, self.cells, tails_nu=self.tails_nu,
         )  # fmt: skip
 
     def score_at(self, x, runs=None) -> ResidualScore:

@@ -206,23 +206,56 @@ def block_slopes(z: np.ndarray, labels: np.ndarray, t: np.ndarray) -> tuple:
     return np.concatenate(values), np.concatenate(names)
 
 
-def _cell_j(z: np.ndarray, labels: np.ndarray | None) -> float:
-    """J of one run's signal: its cells' n ln(max(mean z^2, 1)) summed."""
+def t_cell_j(z: np.ndarray, nu: float) -> float:
+    """-2 ln L (up to a constant) of one cell whose discrepancy has Student-t tails.
+
+    z = s t_nu, the scale s >= 1 (the sensor noise) profiled by the EM fixed point of Lange,
+    Little & Taylor (J Am Stat Assoc 84 (1989) 881-896): weights w = (nu + 1) / (nu + z^2 / s^2),
+    s^2 = mean(w z^2). J = sum (nu + 1) ln(1 + z^2 / (nu s^2)) + n ln s^2. One sample's share is
+    bounded by (nu + 1) ln(1 + z^2 / nu), where the Gaussian cell's n ln(mean z^2) lets one
+    sample of z = -42 in a lock cell of 363 samples at the noise add 617 to J (the model's rear
+    wheel still turning at 1.3 rad/s 10 ms after it locked in the data), so that a fit's
+    objective is rough and BOBYQA stops in a pocket of it (``docs/results/diagnosis-proofs.md``,
+    session 13). An option (``EffectModel.tails_nu``), not the default: in that study
+    (``experiments/likelihood_tails.py``) it smoothed the lumbar fit but moved its split no
+    closer (57 + 74 ms for 40 + 80), and on the controlled rig with nu = 4 it gave 48.6 +
+    61.1 ms, discounting the sharp samples that carry the timing when the model is right.
+    """
+    z2 = np.asarray(z, dtype=float) ** 2
+    s2 = max(float(np.mean(z2)), 1.0)
+    for _ in range(200):
+        new = max(float(np.mean((nu + 1.0) / (nu + z2 / s2) * z2)), 1.0)
+        if abs(new - s2) <= 1e-12 * s2:
+            break
+        s2 = new
+    return float(np.sum((nu + 1.0) * np.log1p(z2 / (nu * s2)))) + len(z2) * math.log(s2)
+
+
+def _cell_j(z: np.ndarray, labels: np.ndarray | None, nu: float | None = None) -> float:
+    """J of one run's signal: its cells' n ln(max(mean z^2, 1)) summed (Gaussian discrepancy),
+    or their :func:`t_cell_j` with ``nu`` degrees of freedom."""
+
+    def one(cell):
+        if nu is not None:
+            return t_cell_j(cell, nu)
+        return len(cell) * math.log(max(float(np.mean(cell**2)), 1.0))
+
     if labels is None:
-        return len(z) * math.log(max(float(np.mean(z**2)), 1.0))
-    total = 0.0
-    for label in set(labels):
-        cell = z[labels == label]
-        total += len(cell) * math.log(max(float(np.mean(cell**2)), 1.0))
-    return total
+        return one(z)
+    return sum(one(z[labels == label]) for label in set(labels))
 
 
-def score(frames: dict, runs, noise, t_b_sim, signals, pre_s, post_s, cells=None, slopes=False):
+def score(
+    frames: dict, runs, noise, t_b_sim, signals, pre_s, post_s, cells=None, slopes=False,
+    tails_nu: float | None = None,
+):  # fmt: skip
     """:class:`ResidualScore` of simulated ``frames`` (by run id) against ``runs``; ``cells``:
     run id -> :func:`cell_labels` of the base model (None: one cell per run and signal).
     ``t_b_sim``: the simulations' onset time [s], or None when each run's simulation has its
     onset at the run's own (a whole-record simulation). ``slopes``: the
-    :data:`SLOPE_SIGNALS` by their block slopes (needs ``cells``; module docstring)."""
+    :data:`SLOPE_SIGNALS` by their block slopes (needs ``cells``; module docstring).
+    ``tails_nu``: the cells' discrepancy Student-t with these degrees of freedom
+    (:func:`t_cell_j`), else Gaussian."""
     rss, n, lagged, squares, j = 0.0, 0, 0.0, 0.0, 0.0
     rows = []
     for run in runs:
@@ -240,7 +273,7 @@ def score(frames: dict, runs, noise, t_b_sim, signals, pre_s, post_s, cells=None
             n += len(z)
             lagged += float(z[1:] @ z[:-1])
             squares += float(z[:-1] @ z[:-1])
-            j += _cell_j(z, z_labels)
+            j += _cell_j(z, z_labels, tails_nu)
             rows.append(
                 {
                     "run_id": run.run_id,

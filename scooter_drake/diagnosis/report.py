@@ -84,6 +84,7 @@ class Diagnosis:
     law_loop: object = None  # LawLoopResult: the force law fitted in closed loop (or None)
     joint_fit: object = None  # ResidualScore of the chosen effects on the fitting runs
     law_loop_note: str = ""  # why no law was closed, when the model is not adequate
+    sensor_check: pd.DataFrame | None = None  # the chosen effect refitted per sensor group
 
 
 def _split(runs, fit_levels=None):
@@ -441,6 +442,10 @@ def diagnose(
         _final_check(model, selection, results_of, campaign, max_evaluations)
         paper_runs, cost_signals, before, after = _before_after(model, selection, campaign)
         diagnosis = _diagnosis_of(selection, campaign, evidence, before, after, analysis)
+        diagnosis.sensor_check, disagree = _sensor_check(
+            model, selection, campaign, executor, max_evaluations
+        )
+        diagnosis.notes += disagree
     if not diagnosis.adequate:
         diagnosis.law_loop, diagnosis.law_loop_note = _close_force_law(
             model, diagnosis, campaign, max_evaluations
@@ -492,6 +497,19 @@ def _diagnosis_of(selection: _Selection, campaign: _Campaign, evidence, before, 
         notes=list(evidence.notes) + _identification_notes(selection, chosen),
         joint_fit=selection.joint.fit if chosen and selection.joint is not None else None,
     )
+
+
+def _sensor_check(model, selection, campaign: _Campaign, executor, max_evaluations):
+    """(table, notes) of the one chosen effect refitted on each sensor group (consistency)."""
+    from scooter_drake.diagnosis import consistency
+
+    if len(selection.chosen) != 1:
+        return None, []
+    c = campaign
+    return consistency.check(
+        model, selection.joint, c.fit, c.noise, c.signals, c.speed_factor, executor,
+        max_evaluations,
+    )  # fmt: skip
 
 
 def _identification_notes(selection, chosen) -> list:

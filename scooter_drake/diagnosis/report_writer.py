@@ -127,6 +127,8 @@ def _write_tables(d: Diagnosis, out_dir, errors: pd.DataFrame) -> None:
         write_frame(d.sparse_terms, out_dir / "sparse_regression.csv")
     if d.laws:
         write_frame(_law_table(d.laws), out_dir / "residual_laws.csv")
+    if d.sensor_check is not None:
+        write_frame(d.sensor_check, out_dir / "sensor_check.csv")
     if d.record_before is not None:
         record = d.record_before.assign(model="before")
         if d.record_after is not None:
@@ -338,6 +340,17 @@ def _candidate_lines(d: Diagnosis) -> list[str]:
                                   strict=True)
         )  # fmt: skip
         lines += [f"Joint refit of {' + '.join(d.chosen)}: {values}.", ""]
+    if d.sensor_check is not None:
+        lines += [
+            "### Do the sensors agree? The chosen effect refitted on each sensor alone",
+            "",
+            "A right model gives the same values from any sensor, within their deviations; "
+            "a group that disagrees (significant on its own, apart by more than 3 combined "
+            "deviations and 10 %) is named above the tables.",
+            "",
+            _markdown(d.sensor_check),
+            "",
+        ]
     if d.deletion is not None:
         lines += [
             "### Final check: does each entered effect stay?",
