@@ -242,7 +242,8 @@ def _cell_j(z: np.ndarray, labels: np.ndarray | None, nu: float | None = None) -
 
     if labels is None:
         return one(z)
-    return sum(one(z[labels == label]) for label in set(labels))
+    # summed in a fixed order: a set's order changes with the hash seed, and so did the bits
+    return sum(one(z[labels == label]) for label in sorted(set(labels)))
 
 
 def score(
