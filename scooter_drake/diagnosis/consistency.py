@@ -67,11 +67,13 @@ def check(base, joint, runs, noise, signals, speed_factor, executor, max_evaluat
     models = group_models(base, joint.name, runs, noise, signals, speed_factor)
     if not models:
         return None, []
+    first = models[0][1].prepare(runs)  # cruise states computed once, here, not per worker
     bases = []
-    for _, model, plain in models:
+    for _, model, plain in models:  # the same runs and lead: the same cruise states
+        model.share_cruise_states(first)
+        plain.share_cruise_states(first)
         bases.append(plain.score_at(np.zeros(0)))
         model.share_cells(plain)
-        model.prepare(runs)  # cruise states computed here, not once per worker
     results = executor.map(_fit_one, [(model, (), max_evaluations) for _, model, _ in models])
     rows, notes = [], []
     for (label, model, _), base_score, r in zip(models, bases, results, strict=True):
