@@ -233,3 +233,27 @@ def test_an_error_inside_the_objective_is_raised_not_swallowed(method):
     problem = TuningProblem(SPHERE_PARAMS, failing)
     with pytest.raises(IndexError, match="wrong size"):
         solve(problem, method=method, seed=0, progress=False, options={"max_evaluations": 50})
+
+
+def rough_bowl(x):
+    """A bowl with its minimum at (0.3, 0.1) and a ripple of amplitude 1e-7 and period 6e-5:
+    the roughness of a simulated objective, far below any resolution a fit needs."""
+    return float((x[0] - 0.3) ** 2 + 4.0 * (x[1] - 0.1) ** 2 + 1e-7 * np.sin(1e5 * x[0]))
+
+
+def test_bobyqa_stops_at_its_resolution():
+    """With ``x_resolution`` BOBYQA ends once its last 2 n + 1 points lie within that fraction of
+    each range of the best point, still within the resolution of the bowl's true minimum."""
+    params = ParameterSet([Parameter("a", "a", 0.0, 1.5, 0.0), Parameter("b", "b", 0.0, 0.3, 0.0)])
+    span = np.array([1.5, 0.3])
+    full = solve(TuningProblem(params, rough_bowl), "bobyqa", seed=0, progress=False)
+    resolved = solve(
+        TuningProblem(params, rough_bowl), "bobyqa", seed=0, progress=False,
+        options={"x_resolution": 1e-3},
+    )  # fmt: skip
+    assert "resolved" in resolved.message and "resolved" not in full.message
+    assert resolved.n_evaluations < full.n_evaluations
+    last = resolved.history[["a", "b"]].to_numpy()[-5:]  # 2 n + 1 = 5
+    assert np.all(np.abs(last - resolved.x) / span <= 1e-3)
+    # the ripple moves the minimum by < 1e-7 / 2e-6 ... far less than the resolution
+    assert np.all(np.abs(resolved.x - [0.3, 0.1]) / span <= 2e-3)

@@ -109,8 +109,37 @@ class CandidateResult:
         )
 
 
+#: BOBYQA's resolution in a candidate fit, a fraction of each parameter's search range (0.15 ms
+#: of a brake dead time, 0.0015 m^2 of a drag area, 2e-4 rad of grade): it stops once its last
+#: 2 k + 1 points lie that close to its best. On the record's rough objective BOBYQA otherwise
+#: crept on in steps of 1e-5 of the range until its budget (a drag area fit on the scatter-on
+#: rig: all 40 evaluations, the last 26 within 0.0013 m^2 of the end point; session 14).
+FIT_RESOLUTION = 1e-3
+
+
+class _KeepsBest:
+    """``model``'s fit objective, keeping the frames of the best point it was asked for: the
+    fit's score there is then not simulated again (a simulation is deterministic)."""
+
+    def __init__(self, model: EffectModel):
+        self.model = model
+        self.cost, self.x, self.frames = math.inf, None, None
+
+    def __call__(self, x) -> float:
+        cost, frames = self.model.objective_and_frames(x)
+        if cost < self.cost:  # the BatchEvaluator's rule for its best point
+            self.cost, self.x, self.frames = cost, np.array(x, dtype=float), frames
+        return cost
+
+    def score(self, x) -> ResidualScore:
+        if self.frames is not None and np.array_equal(self.x, x):
+            return self.model.score_frames(self.frames, self.model.runs)
+        return self.model.score_at(x)
+
+
 def fit_candidate(model: EffectModel, held_out_runs=(), *, max_evaluations: int = 40):
-    """Fit ``model``'s effect parameters (BOBYQA) and score it on fitting and held-out runs.
+    """Fit ``model``'s effect parameters (BOBYQA, to :data:`FIT_RESOLUTION`) and score it on
+    fitting and held-out runs.
 
     ``max_evaluations`` is the budget per fitted parameter: a brake lag's dead time and time
     constant trade against each other along a narrow valley, and with 40 evaluations for both
@@ -121,16 +150,19 @@ def fit_candidate(model: EffectModel, held_out_runs=(), *, max_evaluations: int 
     from scooter_drake.tuning.solvers import solve
 
     start = time.perf_counter()
-    problem = TuningProblem(model.parameters, model)
+    objective = _KeepsBest(model)
     result = solve(
-        problem,
+        TuningProblem(model.parameters, objective),
         method="bobyqa",
         seed=0,
         progress=False,
-        options={"max_evaluations": max_evaluations * max(1, len(model.parameters))},
+        options={
+            "max_evaluations": max_evaluations * max(1, len(model.parameters)),
+            "x_resolution": FIT_RESOLUTION,
+        },
     )
     x = np.asarray(result.x, dtype=float)
-    fit = model.score_at(x)
+    fit = objective.score(x)
     held = model.score_at(x, held_out_runs) if held_out_runs else None
     h = identifiability.hessian(model, model.parameters, x, fit.objective)
     sigma, c = identifiability.covariance(h, fit.n_eff)
@@ -225,40 +257,50 @@ def rank_candidates(
         model = EffectModel(base, (name,), effect_parameters([name]), fit_runs, noise, signals)
         model.speed_factor = dict(base_model.speed_factor)
         models.append(model.share_cruise_states(base_model))
-    # (record, through braking) -> (fit, held-out) scores of the base model, its cells shared
-    base_scores = {}
-    for mode in sorted({WINDOW} | {fit_mode(m) for m in models}):
-        plain = base_model if mode == WINDOW else base_model.plain_as(*mode)
-        base_scores[mode] = plain_scores(plain, held_out_runs)
-        for m in models:
-            if fit_mode(m) == mode:
-                m.share_cells(plain)
     jobs = [(m, held_out_runs, max_evaluations) for m in models]
-    where = executor or {"workers": workers, "scheduler": scheduler}
-    results = _fit_all(jobs, all_runs, where, checkpoint, progress)
+    from scooter_drake.executors import make_executor
+
+    with contextlib.ExitStack() as stack:
+        if executor is None:
+            executor = stack.enter_context(make_executor(workers=workers, scheduler=scheduler))
+        base_scores = _base_scores(base_model, models, held_out_runs, executor)
+        results = _fit_all(jobs, all_runs, executor, checkpoint, progress)
     table = candidate_table(results, base_scores)
     return table, base_scores, {r.name: r for r in results}
 
 
-def plain_scores(plain: EffectModel, held_out_runs) -> tuple:
-    """(fitting, held-out or None) scores of a model without candidate (labels its cells)."""
-    held = plain.score_at(np.zeros(0), held_out_runs) if held_out_runs else None
-    return plain.score_at(np.zeros(0)), held
+def _base_scores(base_model: EffectModel, models, held_out_runs, executor) -> dict:
+    """(record, through braking) -> (fit, held-out) scores of the base model in each fit mode
+    of ``models``, each model given the cells of its mode (the record's runs on ``executor``)."""
+    base_scores = {}
+    for mode in sorted({WINDOW} | {fit_mode(m) for m in models}):
+        plain = base_model if mode == WINDOW else base_model.plain_as(*mode)
+        base_scores[mode] = plain_scores(plain, held_out_runs, executor)
+        for m in models:
+            if fit_mode(m) == mode:
+                m.share_cells(plain)
+    return base_scores
 
 
-def _fit_all(jobs, all_runs, where, checkpoint, progress) -> list:
+def plain_scores(plain: EffectModel, held_out_runs, executor=None) -> tuple:
+    """(fitting, held-out or None) scores of a model without candidate (labels its cells); a
+    whole record's runs on ``executor`` when given."""
+    held = plain.score_at(np.zeros(0), held_out_runs, executor) if held_out_runs else None
+    return plain.score_at(np.zeros(0), None, executor), held
+
+
+def _fit_all(jobs, all_runs, executor, checkpoint, progress) -> list:
     """Results of the fit ``jobs`` (model, held-out runs, budget): from the checkpoint when
-    stored there, else fitted in parallel (on ``where``: an executor, or the keywords of
-    :func:`~scooter_drake.executors.make_executor`) and stored as each one finishes."""
+    stored there, else fitted in parallel on ``executor`` and stored as each one finishes."""
     from tqdm import tqdm
 
     from scooter_drake.diagnosis.checkpoint import fit_key
-    from scooter_drake.executors import make_executor
 
     keys = [fit_key(m, held, budget) for m, held, budget in jobs]
     stored = {k: checkpoint.get(k) for k in keys} if checkpoint is not None else {}
     results = [r for r in stored.values() if r is not None]
     todo = [(job, k) for job, k in zip(jobs, keys, strict=True) if stored.get(k) is None]
+    todo.sort(key=lambda item: fit_cost_class(item[0][0]), reverse=True)  # longest first
     for (model, _, _), _ in todo:
         model.prepare(all_runs)  # cruise states computed here, not once per worker
     if progress:
@@ -266,18 +308,23 @@ def _fit_all(jobs, all_runs, where, checkpoint, progress) -> list:
               flush=True)  # fmt: skip
     if not todo:
         return results
-    with contextlib.ExitStack() as stack:
-        executor = (
-            where if not isinstance(where, dict) else stack.enter_context(make_executor(**where))
-        )
-        bar = tqdm(total=len(todo), desc="candidates", unit="effect", disable=not progress)
-        for index, result in executor.map_as_completed(_fit_one, [job for job, _ in todo]):
-            if checkpoint is not None:
-                checkpoint.put(todo[index][1], result)
-            results.append(result)
-            bar.update()
-        bar.close()
+    bar = tqdm(total=len(todo), desc="candidates", unit="effect", disable=not progress)
+    for index, result in executor.map_as_completed(_fit_one, [job for job, _ in todo]):
+        if checkpoint is not None:
+            checkpoint.put(todo[index][1], result)
+        results.append(result)
+        bar.update()
+    bar.close()
     return results
+
+
+def fit_cost_class(model: EffectModel) -> tuple:
+    """A fit's expected cost, for ordering: (whole record through the braking, whole record,
+    parameters). The fits go to the workers longest first (the longest-processing-time rule:
+    on the default rig data the record fits took 25-67 s an evaluation against the window
+    fits' 3-4 s, and the slowest, started last, ran alone for 18 min; session 14)."""
+    return (bool(model.record and model.through_braking), bool(model.record),
+            len(model.parameters or ()))  # fmt: skip
 
 
 def held_out_delta(candidate: ResidualScore, base: ResidualScore) -> float:

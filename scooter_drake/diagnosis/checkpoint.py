@@ -50,6 +50,8 @@ def _run_digest(run) -> list:
 
 def fit_key(model, held_out_runs, max_evaluations: int) -> str:
     """The checkpoint key of fitting ``model`` (an EffectModel) (see the module docstring)."""
+    from scooter_drake.diagnosis.attribution import FIT_RESOLUTION
+
     parts = {
         "format": CHECKPOINT_FORMAT,
         "version": _package_version(),
@@ -62,6 +64,7 @@ def fit_key(model, held_out_runs, max_evaluations: int) -> str:
         "signals": list(model.signals),
         "window": [model.pre_s, model.post_s, model.settle_s],
         "max_evaluations": int(max_evaluations),
+        "resolution": FIT_RESOLUTION,
     }
     return hashlib.sha256(repr(parts).encode()).hexdigest()[:32]
 

@@ -214,7 +214,7 @@ class EffectModel:
         out.speed_factor = dict(self.speed_factor)
         return out
 
-    def simulate(self, x, runs=None) -> dict:
+    def simulate(self, x, runs=None, executor=None) -> dict:
         """Simulated frames by run id (of ``runs``, default the fitting runs) at ``x``.
 
         With matched cruise speeds (:meth:`match_speeds`) and an effect that changes the cruise
@@ -224,21 +224,21 @@ class EffectModel:
         per-run nuisance and the effect is judged by what it does to the braking.
         """
         runs = self.runs if runs is None else runs
-        if self.record:
-            return self._simulate_records(x, runs)
+        if self.record:  # the runs on ``executor`` when given (verdict.simulate_records)
+            return self._simulate_records(x, runs, executor)
         frames = self.evaluator.simulate(x, self.cases(runs))
         if self.speed_factor and not self.after_onset:
             frames = self.evaluator.simulate(x, self._rematched(frames, runs))
         return frames
 
-    def _simulate_records(self, x, runs) -> dict:
+    def _simulate_records(self, x, runs, executor=None) -> dict:
         """Whole-record frames (cruise speeds rematched with the effect on, as above)."""
         from scooter_drake.diagnosis.verdict import simulate_records
         from scooter_drake.simulate import SimulationDivergedError
 
         config = self.config_at(x) if self.parameters is not None else self._effect_base()
         frames = simulate_records(
-            config, runs, self.speed_factor or None, until_onset=not self.through_braking
+            config, runs, self.speed_factor or None, executor, not self.through_braking
         )
         diverged = [run_id for run_id, frame in frames.items() if frame is None]
         if diverged:
@@ -293,17 +293,21 @@ class EffectModel:
             self.pre_s, self.post_s, self.cells, tails_nu=self.tails_nu,
         )  # fmt: skip
 
-    def score_at(self, x, runs=None) -> ResidualScore:
+    def score_at(self, x, runs=None, executor=None) -> ResidualScore:
         runs = self.runs if runs is None else runs
-        return self.score_frames(self.simulate(x, runs), runs)
+        return self.score_frames(self.simulate(x, runs, executor), runs)
 
     def __call__(self, x) -> float:
         """The fit objective :attr:`ResidualScore.objective` (0: every cell at the noise)."""
+        return self.objective_and_frames(x)[0]
+
+    def objective_and_frames(self, x) -> tuple:
+        """(the fit objective, the fitting runs' frames; None if the model diverged) at ``x``."""
         from scooter_drake.simulate import SimulationDivergedError
 
         score = FitScore(self, self.runs)
         try:
             frames = self.simulate(np.asarray(x, dtype=float))
         except SimulationDivergedError:
-            return score.diverged
-        return score(frames)
+            return score.diverged, None
+        return score(frames), frames

@@ -41,7 +41,12 @@ best with the ``patternsearch`` settings of Table 8, both with pymoo:
 population, each population one batch for the executor.
 
 ``"bobyqa"``: Drake's ``NloptSolver`` with ``LN_BOBYQA`` on ``problem.prog`` (derivative-free;
-the program's Python cost returns a zero gradient), one evaluation at a time.
+the program's Python cost returns a zero gradient), one evaluation at a time. With the option
+``x_resolution`` (a fraction of each variable's range; default None: off) the solve also stops
+once its last 2 n + 1 points (the size of BOBYQA's interpolation set) all lie within that
+fraction of the best point: its trust region has shrunk below the resolution the caller needs,
+and on a rough objective BOBYQA would otherwise spend its budget in steps far below it
+(:func:`_resolved`).
 
 Every evaluation passes through a :class:`~scooter_drake.tuning.checkpoint.BatchEvaluator`: a
 point is computed once per run (repeats are answered from memory), optionally checkpointed to an
@@ -112,6 +117,7 @@ DEFAULT_OPTIONS: dict[str, dict[str, Any]] = {
     "bobyqa": {
         "max_evaluations": 500,
         "x_relative_tolerance": 1e-6,
+        "x_resolution": None,  # fraction of each range; None: off (see the module docstring)
         "penalty": 1e12,
     },
 }
@@ -282,6 +288,21 @@ def _solve_cmaes(
 # --------------------------------------------------------------------------------------------
 
 
+class _Resolved(Exception):
+    """Raised from BOBYQA's cost callback to end the solve at the resolution (:func:`_resolved`)."""
+
+
+def _resolved(evaluator: BatchEvaluator, scaling: _Scaling, resolution, n: int) -> bool:
+    """True when the last ``2 n + 1`` points asked for all lie within ``resolution`` (a fraction
+    of each variable's range, max-norm) of the best point so far."""
+    window = 2 * n + 1
+    if resolution is None or len(evaluator.history) < window or evaluator.best_x is None:
+        return False
+    best = scaling.to_u(evaluator.best_x)
+    recent = np.array([scaling.to_u(row.x) for row in evaluator.history[-window:]])
+    return bool(np.max(np.abs(recent - best)) <= float(resolution))
+
+
 def _solve_bobyqa(
     problem: TuningProblem, scaling: _Scaling, evaluator: BatchEvaluator, seed: int, opts
 ) -> tuple[str, dict[str, Any]]:
@@ -302,6 +323,8 @@ def _solve_bobyqa(
     failures: list[BaseException] = []
 
     def cost(x: np.ndarray) -> float:
+        if _resolved(evaluator, scaling, opts["x_resolution"], problem.n):
+            raise _Resolved()  # NLopt ends the solve; the best point is the evaluator's
         try:
             return float(evaluator.evaluate(np.atleast_2d(x), stage="bobyqa")[0])
         except BaseException as error:  # NLopt would end the solve quietly: re-raised below
@@ -312,6 +335,9 @@ def _solve_bobyqa(
         result = solver.Solve(problem.prog, x0, solver_options)
     if failures:
         raise failures[0]
+    if _resolved(evaluator, scaling, opts["x_resolution"], problem.n):
+        status = f"resolved: the last {2 * problem.n + 1} points within x_resolution"
+        return f"LN_BOBYQA {status}", {"solution_result": status, "is_success": True}
     status = str(result.get_solution_result())
     message = f"NLopt LN_BOBYQA: {status}"
     return message, {"solution_result": status, "is_success": bool(result.is_success())}
