@@ -86,12 +86,13 @@ def check(base, joint, runs, noise, signals, speed_factor, executor, max_evaluat
             "rejects the all-signal values by": rejects,
         }
         row["significant"] = bool(row["delta BIC"] < -BIC_THRESHOLD)
-        row["disagrees"] = disagrees(row["delta BIC"], rejects)
+        rejected = disagrees(row["delta BIC"], rejects)
+        note = disagreements(joint, r, label, rejects) if rejected else []
+        row["disagrees"] = bool(note)  # rejected, and some parameter apart by MARGIN
         for n, v, sd, u in zip(r.names, r.x, r.uncertainty, r.units, strict=True):
             row[f"{n.split('.', 1)[1]} [{u}]"] = f"{v:.4g} +/- {sd:.2g}"
         rows.append(row)
-        if row["disagrees"]:
-            notes += disagreements(joint, r, label, rejects)
+        notes += note
     return pd.DataFrame(rows), notes
 
 

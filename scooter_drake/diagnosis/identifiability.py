@@ -5,7 +5,9 @@ Near the optimum x* the fit objective f = J / N is a quadratic, f ~ f* + (x - x*
 / 2, and -2 ln L = N_eff f rises by 1 at one standard deviation, so the covariance of the
 parameters is ``C = 2 H^-1 / N_eff`` (the Laplace approximation; Bates & Watts, *Nonlinear
 Regression Analysis*, 1988, ch. 2). H is taken by finite differences of f: the diagonal from
-three points along each axis, each mixed term from one more point at a corner.
+three points along each axis, each mixed term from one more point at a corner. (Written here,
+not ``scipy.differentiate.hessian``: that one refines its step adaptively, with dozens of
+evaluations per entry, and each evaluation here is a simulation of every fitting run.)
 
 The parameter's standard deviation is the *marginal* one, sqrt(C_ii): the other parameters free
 to move with it. Before session 13 it was ``sqrt(2 / (N_eff H_ii))``, the curvature along one

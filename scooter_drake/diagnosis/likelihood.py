@@ -211,7 +211,8 @@ def t_cell_j(z: np.ndarray, nu: float) -> float:
 
     z = s t_nu, the scale s >= 1 (the sensor noise) profiled by the EM fixed point of Lange,
     Little & Taylor (J Am Stat Assoc 84 (1989) 881-896): weights w = (nu + 1) / (nu + z^2 / s^2),
-    s^2 = mean(w z^2). J = sum (nu + 1) ln(1 + z^2 / (nu s^2)) + n ln s^2. One sample's share is
+    s^2 = mean(w z^2) (``scipy.stats.t.fit`` fits the scale too, but cannot hold it at or
+    above the noise). J = sum (nu + 1) ln(1 + z^2 / (nu s^2)) + n ln s^2. One sample's share is
     bounded by (nu + 1) ln(1 + z^2 / nu), where the Gaussian cell's n ln(mean z^2) lets one
     sample of z = -42 in a lock cell of 363 samples at the noise add 617 to J (the model's rear
     wheel still turning at 1.3 rad/s 10 ms after it locked in the data), so that a fit's

@@ -500,11 +500,10 @@ def _diagnosis_of(selection: _Selection, campaign: _Campaign, evidence, before, 
 
 
 def _sensor_check(model, selection, campaign: _Campaign, executor, max_evaluations):
-    """(table, notes) of the one chosen effect refitted on each sensor group (consistency)."""
+    """(table, notes) of the one chosen effect refitted on each sensor group (consistency:
+    nothing to check unless one effect fitted on the braking window was chosen)."""
     from scooter_drake.diagnosis import consistency
 
-    if len(selection.chosen) != 1:
-        return None, []
     c = campaign
     return consistency.check(
         model, selection.joint, c.fit, c.noise, c.signals, c.speed_factor, executor,

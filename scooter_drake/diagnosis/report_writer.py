@@ -344,9 +344,10 @@ def _candidate_lines(d: Diagnosis) -> list[str]:
         lines += [
             "### Do the sensors agree? The chosen effect refitted on each sensor alone",
             "",
-            "A right model gives the same values from any sensor, within their deviations; "
-            "a group that disagrees (significant on its own, apart by more than 3 combined "
-            "deviations and 10 %) is named above the tables.",
+            "A right model gives the same values from any sensor. A group disagrees when its "
+            "own fit is significant (delta BIC < -10), its data reject the all-signal values "
+            "(its -2 ln L there exceeds that at its own values by more than 10) and a "
+            "parameter is more than 10 % apart; it is named above the tables.",
             "",
             _markdown(d.sensor_check),
             "",
