@@ -42,7 +42,7 @@ import numpy as np
 import pandas as pd
 
 from scooter_drake.config import SimulationConfig
-from scooter_drake.diagnosis import identifiability
+from scooter_drake.diagnosis import identifiability, screening
 from scooter_drake.diagnosis.effect_model import (  # noqa: F401 (re-exported)
     DEFAULT_SIGNALS,
     EffectModel,
@@ -101,6 +101,9 @@ class CandidateResult:
     record: bool = False  # fitted and scored on the whole record (else the braking window)
     through_braking: bool = False  # ... the record through the braking (EffectModel)
     covariance: np.ndarray | None = None  # of the parameters (None: the Hessian not definite)
+    # not fitted: the screen predicted too small a drop (diagnosis.screening); x is the start
+    screened: bool = False
+    predicted_drop: float = math.nan  # the screen's predicted drop of -2 ln L (nan: no screen)
 
     def identification_notes(self) -> list:
         """Pairs of parameters the data do not fix separately (identifiability module)."""
@@ -119,17 +122,32 @@ FIT_RESOLUTION = 1e-3
 
 class _KeepsBest:
     """``model``'s fit objective, keeping the frames of the best point it was asked for: the
-    fit's score there is then not simulated again (a simulation is deterministic)."""
+    fit's score there is then not simulated again (a simulation is deterministic). It remembers
+    every cost it computed (a search that asks for a point again, as a fit after its screen
+    does, is not simulated again) and the frames of the first point (the start)."""
 
     def __init__(self, model: EffectModel):
         self.model = model
         self.cost, self.x, self.frames = math.inf, None, None
+        self.known: dict = {}  # x.tobytes() -> cost
+        self.first = None  # (x, frames) of the first point asked for
 
     def __call__(self, x) -> float:
+        x = np.array(x, dtype=float)
+        key = x.tobytes()
+        if key in self.known:
+            return self.known[key]
         cost, frames = self.model.objective_and_frames(x)
+        self.known[key] = cost
+        if self.first is None:
+            self.first = (x, frames)
         if cost < self.cost:  # the BatchEvaluator's rule for its best point
-            self.cost, self.x, self.frames = cost, np.array(x, dtype=float), frames
+            self.cost, self.x, self.frames = cost, x, frames
         return cost
+
+    @property
+    def simulations(self) -> int:
+        return len(self.known)
 
     def score(self, x) -> ResidualScore:
         if self.frames is not None and np.array_equal(self.x, x):
@@ -137,9 +155,12 @@ class _KeepsBest:
         return self.model.score_at(x)
 
 
-def fit_candidate(model: EffectModel, held_out_runs=(), *, max_evaluations: int = 40):
+def fit_candidate(
+    model: EffectModel, held_out_runs=(), *, max_evaluations: int = 40, objective=None
+):
     """Fit ``model``'s effect parameters (BOBYQA, to :data:`FIT_RESOLUTION`) and score it on
-    fitting and held-out runs.
+    fitting and held-out runs (``objective``: a :class:`_KeepsBest` of ``model`` that already
+    holds some points, from :func:`screen_or_fit`).
 
     ``max_evaluations`` is the budget per fitted parameter: a brake lag's dead time and time
     constant trade against each other along a narrow valley, and with 40 evaluations for both
@@ -150,7 +171,7 @@ def fit_candidate(model: EffectModel, held_out_runs=(), *, max_evaluations: int 
     from scooter_drake.tuning.solvers import solve
 
     start = time.perf_counter()
-    objective = _KeepsBest(model)
+    objective = objective or _KeepsBest(model)
     result = solve(
         TuningProblem(model.parameters, objective),
         method="bobyqa",
@@ -182,9 +203,48 @@ def fit_candidate(model: EffectModel, held_out_runs=(), *, max_evaluations: int 
     )
 
 
+def screen_or_fit(model: EffectModel, held_out_runs=(), *, max_evaluations: int = 40):
+    """A single-parameter candidate screened on BOBYQA's first three points (:mod:`~scooter_drake.
+    diagnosis.screening`): not fitted (``screened``, at its start, with no held-out score: the
+    caller gives it the base model's, which the candidate at its neutral value is) when the
+    drop the screen predicts is too small; else fitted by :func:`fit_candidate`, which takes
+    those three points from the screen (the same result, no simulation more)."""
+    from scooter_drake.tuning.problem import TuningProblem
+    from scooter_drake.tuning.solvers import solve
+
+    if len(model.parameters or ()) != 1:
+        return fit_candidate(model, held_out_runs, max_evaluations=max_evaluations)
+    start = time.perf_counter()
+    objective = _KeepsBest(model)
+    first = solve(TuningProblem(model.parameters, objective), method="bobyqa", seed=0,
+                  progress=False, options={"max_evaluations": screening.POINTS})  # fmt: skip
+    p = model.parameters[0]
+    x0, frames = objective.first
+    if frames is None:  # the start diverged: fit it (the search says what it can)
+        return fit_candidate(model, held_out_runs, max_evaluations=max_evaluations,
+                             objective=objective)  # fmt: skip
+    fit = model.score_frames(frames, model.runs)
+    costs = first.history["cost"].to_numpy()
+    drop = screening.predicted_drop(first.history[p.name].to_numpy(), costs, p.lower,
+                                    p.upper, fit.objective, fit.n)  # fmt: skip
+    if np.any(costs >= FitScore(model, ()).diverged) or screening.worth_fitting(drop, fit.n):
+        result = fit_candidate(model, held_out_runs, max_evaluations=max_evaluations,
+                               objective=objective)  # fmt: skip
+        result.predicted_drop = drop
+        result.wall_time_s = time.perf_counter() - start  # the screen's simulations included
+        return result
+    return CandidateResult(
+        name="+".join(model.effect_names), x=x0, names=model.parameters.names, units=[p.unit],
+        fit=fit, held_out=None, evaluations=objective.simulations,
+        wall_time_s=time.perf_counter() - start, uncertainty=np.full(1, np.nan),
+        record=bool(model.record), through_braking=bool(model.through_braking),
+        screened=True, predicted_drop=drop,
+    )  # fmt: skip
+
+
 def _fit_one(args):
     model, held_out, max_evaluations = args
-    return fit_candidate(model, held_out, max_evaluations=max_evaluations)
+    return screen_or_fit(model, held_out, max_evaluations=max_evaluations)
 
 
 def refine_onsets(model: "EffectModel", runs, *, span_s: float = 0.015, step_s: float = 0.0005):
@@ -263,8 +323,12 @@ def rank_candidates(
     with contextlib.ExitStack() as stack:
         if executor is None:
             executor = stack.enter_context(make_executor(workers=workers, scheduler=scheduler))
+        base_model.prepare(all_runs, executor)  # the shared cruise states, on the workers
         base_scores = _base_scores(base_model, models, held_out_runs, executor)
         results = _fit_all(jobs, all_runs, executor, checkpoint, progress)
+    for r in results:  # a screened candidate is at its neutral value: the base model
+        if r.screened and held_out_runs:
+            r.held_out = base_scores[fit_mode(r)][1]
     table = candidate_table(results, base_scores)
     return table, base_scores, {r.name: r for r in results}
 
@@ -327,6 +391,18 @@ def fit_cost_class(model: EffectModel) -> tuple:
             len(model.parameters or ()))  # fmt: skip
 
 
+def _parameter_text(r: CandidateResult) -> str:
+    """``name = value +/- sd unit, ...`` of a fitted candidate; a screened one's start."""
+    if r.screened:
+        return ", ".join(f"{n.split('.', 1)[1]} = {v:.4g} {u} (not fitted: screened, predicted "
+                         f"drop of -2 ln L {r.predicted_drop:.2g})"
+                         for n, v, u in zip(r.names, r.x, r.units, strict=True))  # fmt: skip
+    return ", ".join(
+        f"{n.split('.', 1)[1]} = {v:.4g} +/- {s:.2g} {u}"
+        for n, v, s, u in zip(r.names, r.x, r.uncertainty, r.units, strict=True)
+    )
+
+
 def held_out_delta(candidate: ResidualScore, base: ResidualScore) -> float:
     """Log-likelihood ratio of a candidate against the base model on runs it was not fitted on
     (nothing fitted there: no penalty), counted in the candidate's effective samples."""
@@ -362,15 +438,13 @@ def candidate_table(results, base_scores: dict):
         bic = r.fit.bic(k, n_eff)
         row = {
             "effect": r.name,
-            "parameters": ", ".join(
-                f"{n.split('.', 1)[1]} = {v:.4g} +/- {s:.2g} {u}"
-                for n, v, s, u in zip(r.names, r.x, r.uncertainty, r.units, strict=True)
-            ),
+            "parameters": _parameter_text(r),
             "fit RSS_w/N": r.fit.rss_w / r.fit.n,
             "fit error drop [%]": 100 * (1 - r.fit.rss_w / base_fit.rss_w),
             "delta BIC": bic - bic_base,
             "delta BIC per sample": (bic - bic_base) / r.fit.n,
             "evaluations": r.evaluations,
+            "screened": r.screened,
         }
         if base_held is not None and r.held_out is not None:
             row["held-out RSS_w/N"] = r.held_out.rss_w / r.held_out.n

@@ -51,6 +51,7 @@ def _run_digest(run) -> list:
 def fit_key(model, held_out_runs, max_evaluations: int) -> str:
     """The checkpoint key of fitting ``model`` (an EffectModel) (see the module docstring)."""
     from scooter_drake.diagnosis.attribution import FIT_RESOLUTION
+    from scooter_drake.diagnosis.screening import SCREEN_FRACTION
 
     parts = {
         "format": CHECKPOINT_FORMAT,
@@ -65,6 +66,7 @@ def fit_key(model, held_out_runs, max_evaluations: int) -> str:
         "window": [model.pre_s, model.post_s, model.settle_s],
         "max_evaluations": int(max_evaluations),
         "resolution": FIT_RESOLUTION,
+        "screen": SCREEN_FRACTION,
     }
     return hashlib.sha256(repr(parts).encode()).hexdigest()[:32]
 

@@ -198,11 +198,11 @@ class EffectModel:
         self.evaluator.cruise_states = other.evaluator.cruise_states
         return self
 
-    def prepare(self, runs) -> "EffectModel":
-        """Compute the cruise states of ``runs`` here (they travel pickled to the workers; a
-        whole-record model needs none)."""
+    def prepare(self, runs, executor=None) -> "EffectModel":
+        """Compute the cruise states of ``runs`` here or on ``executor`` (they travel pickled to
+        the workers; a whole-record model needs none)."""
         if not self.record:
-            self.evaluator.prepare(self.cases(runs))
+            self.evaluator.prepare(self.cases(runs), executor)
         return self
 
     def plain_as(self, record: bool, through_braking: bool = False) -> "EffectModel":

@@ -39,7 +39,7 @@ from scooter_drake.diagnosis.attribution import (
 from scooter_drake.diagnosis.evidence import Evidence, with_values
 from scooter_drake.diagnosis.report_writer import error_table as error_table  # re-exported
 from scooter_drake.diagnosis.report_writer import write_report
-from scooter_drake.diagnosis.verdict import MIN_SAMPLES
+from scooter_drake.diagnosis.verdict import MIN_SAMPLES, remembered_records
 from scooter_drake.effects import default_candidates
 from scooter_drake.evaluation.prepared import prepare_run
 from scooter_drake.evaluation.validation import compare, simulate_levels
@@ -430,7 +430,8 @@ def diagnose(
     campaign = _prepare_campaign(raw, model, signals, fit_levels, onset, match_speeds)
     c = campaign
     checkpoint = FitCheckpoint(out_dir / "checkpoint")
-    with make_executor(workers=workers, scheduler=scheduler) as executor:
+    memo = remembered_records()  # the base model's records made once (verdict.py)
+    with memo, make_executor(workers=workers, scheduler=scheduler) as executor:
         evidence = Evidence.of(model, c.runs, c.signals, c.noise, c.speed_factor, executor)
         analysis = _residual_analysis(model, c.runs, c.signals)
         evidence.force_law = next((law for law in analysis[2] if law.unit == "N"), None)

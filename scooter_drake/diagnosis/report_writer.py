@@ -321,7 +321,10 @@ def _candidate_lines(d: Diagnosis) -> list[str]:
         "Significant: delta BIC < -10 on the fitting runs and held-out delta (log-likelihood "
         "ratio on the held-out runs, parameters frozen) < -2. Ranked by delta BIC per "
         "sample: the candidates are fitted on different samples (the braking window, the "
-        "record to the onset or through the braking), and a delta BIC grows with its samples.",
+        "record to the onset or through the braking), and a delta BIC grows with its samples. "
+        "Screened: a one-parameter candidate not fitted because the quadratic through its "
+        "fit's first three points predicts, anywhere in its search range, a drop of -2 ln L "
+        "below half its BIC penalty ln N_eff (it stays at its neutral value).",
         "",
     ]
     entered = d.entered or d.chosen

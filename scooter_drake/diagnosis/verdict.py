@@ -33,14 +33,17 @@ model is not adequate either, the report says that something outside the library
 
 from __future__ import annotations
 
+import collections
+import contextlib
 import copy
 import dataclasses
+import hashlib
 import math
 
 import numpy as np
 import pandas as pd
 
-from scooter_drake.config import SimulationConfig
+from scooter_drake.config import SimulationConfig, results_key
 from scooter_drake.diagnosis.phases import phase_labels
 from scooter_drake.schema import LOCK_OMEGA_RADPS, TIME
 
@@ -127,8 +130,70 @@ def simulate_records(
     (as in :meth:`~scooter_drake.diagnosis.attribution.EffectModel.simulate`).
     """
     jobs = [(config, run, (speed_factor or {}).get(run.run_id), until_onset) for run in runs]
-    frames = executor.map(_record_frame, jobs) if executor is not None else map(_record_frame, jobs)
-    return {run.run_id: frame for run, frame in zip(runs, frames, strict=True)}
+    known = [_remembered(job) for job in jobs]
+    todo = [job for job, frame in zip(jobs, known, strict=True) if frame is None]
+    made = iter(
+        executor.map(_record_frame, todo) if executor is not None else map(_record_frame, todo)
+    )
+    frames = {}
+    for job, frame in zip(jobs, known, strict=True):
+        frame = next(made) if frame is None else frame
+        _remember(job, frame)
+        kept = _MEMO is not None and frame is not None  # the caller may change its copy
+        frames[job[1].run_id] = frame.copy() if kept else frame
+    return frames
+
+
+_MEMO: collections.OrderedDict | None = None  # see remembered_records
+MEMO_SIZE = 40  # frames kept (about 4 MB each for the anatomical model's record)
+
+
+@contextlib.contextmanager
+def remembered_records():
+    """Within this context, :func:`simulate_records` in this process makes a record only once.
+
+    A diagnosis simulates the base model's records more than once: the whole-record evidence,
+    then its scores through the braking and up to the onset. A simulation is deterministic, so
+    the frame is kept, keyed by the model (:func:`~scooter_drake.config.results_key`), the run
+    (its id, onset, level and a digest of its data), the cut-off factor and the span; a record
+    up to the onset is the first part of the same record through the braking (the same steps
+    up to its end), so it is cut from it. Candidate fits on workers are not affected (their
+    frames differ at every x).
+    """
+    global _MEMO
+    outer, _MEMO = _MEMO, collections.OrderedDict()
+    try:
+        yield
+    finally:
+        _MEMO = outer
+
+
+def _memo_key(job, until_onset: bool) -> tuple:
+    config, run, factor, _ = job
+    values = np.ascontiguousarray(run.data.to_numpy(dtype=float))
+    digest = hashlib.sha256(values.tobytes()).hexdigest()
+    run_key = (run.run_id, float(run.t_brake_s), float(run.braking_level), digest)
+    return results_key(config), run_key, factor, until_onset
+
+
+def _remembered(job) -> pd.DataFrame | None:
+    if _MEMO is None:
+        return None
+    frame = _MEMO.get(_memo_key(job, job[3]))
+    if frame is None and job[3]:  # up to the onset: the first part of the whole record
+        whole = _MEMO.get(_memo_key(job, False))
+        if whole is not None:
+            end = float(job[1].t_brake_s) + ONSET_TAIL_S + 0.5 * job[0].numerics.time_step_s
+            frame = whole[whole[TIME] <= end].copy()
+    return frame
+
+
+def _remember(job, frame) -> None:
+    if _MEMO is None or frame is None:
+        return
+    _MEMO[_memo_key(job, job[3])] = frame
+    while len(_MEMO) > MEMO_SIZE:
+        _MEMO.popitem(last=False)
 
 
 def _record_frame(job):

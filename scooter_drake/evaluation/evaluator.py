@@ -100,6 +100,12 @@ _THREAD = threading.local()
 SHARED_DIAGRAMS_KEPT = 4
 
 
+def _cruise_job(job) -> SavedState:
+    """The cruise state of one (config, lead [s], builder hooks), on a worker."""
+    config, lead_s, extra_systems = job
+    return cruise_state(config, lead_s=lead_s, extra_systems=extra_systems)
+
+
 def _shared_diagrams() -> collections.OrderedDict:
     cache = getattr(_THREAD, "diagrams", None)
     if cache is None:
@@ -184,17 +190,22 @@ class ModelEvaluator:
             return self.base
         return self.parameters.apply(self.base, x)
 
+    def _cruise_source(self, config: SimulationConfig, case: Case) -> tuple:
+        """(the config ``case``'s cruise is simulated with, its key in :attr:`cruise_states`)."""
+        source = (self.cruise_base or self.base) if self.cruise_from_base else config
+        source = case_config(source, case)
+        key = (cruise_key(source), self.lead_s)
+        if self.cruise_from_base:
+            self._base_keys[case] = key
+        return source, key
+
     def cruise(self, config: SimulationConfig, case: Case) -> SavedState:
         """The cruise state ``case`` restarts from, for the model ``config``."""
         case = case.for_cruise()
         known = self._base_keys.get(case) if self.cruise_from_base else None
         if known in self.cruise_states:  # the hot path: no YAML dump of the config
             return self.cruise_states[known]
-        source = (self.cruise_base or self.base) if self.cruise_from_base else config
-        source = case_config(source, case)
-        key = (cruise_key(source), self.lead_s)
-        if self.cruise_from_base:
-            self._base_keys[case] = key
+        source, key = self._cruise_source(config, case)
         if key not in self.cruise_states:
             self.cruise_states[key] = cruise_state(
                 source, lead_s=self.lead_s, extra_systems=self.extra_systems
@@ -209,14 +220,25 @@ class ModelEvaluator:
             self.cruise_states[key] = saved
             self._base_keys[case] = key
 
-    def prepare(self, cases=None) -> ModelEvaluator:
-        """Compute the shared cruise states of ``cases`` (default all) here, once (and the key
-        of the shared diagrams, so that it travels pickled)."""
+    def prepare(self, cases=None, executor=None) -> ModelEvaluator:
+        """Compute the shared cruise states of ``cases`` (default all) once, here or on
+        ``executor`` (one state per run in parallel: a cruise is a simulation from rest to
+        the onset), and the key of the shared diagrams, so that it travels pickled."""
         if self.reuses_diagrams:
             self._base_fingerprint()
-        if self.cruise_from_base:
-            for case in self.cases if cases is None else cases:
-                self.cruise(self.base, case)
+        if not self.cruise_from_base:
+            return self
+        cases = tuple(self.cases if cases is None else cases)
+        if executor is not None:
+            missing = {}
+            for case in cases:
+                source, key = self._cruise_source(self.base, case.for_cruise())
+                if key not in self.cruise_states:
+                    missing.setdefault(key, source)
+            jobs = [(source, self.lead_s, self.extra_systems) for source in missing.values()]
+            self.cruise_states.update(zip(missing, executor.map(_cruise_job, jobs), strict=True))
+        for case in cases:
+            self.cruise(self.base, case)
         return self
 
     def simulate(self, x, cases=None) -> dict[str, pd.DataFrame]:
