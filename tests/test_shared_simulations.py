@@ -49,6 +49,27 @@ def test_a_record_to_the_onset_is_the_first_part_of_the_whole_record(
         assert again[run.run_id][verdict.TIME].iloc[-1] > cut[run.run_id][verdict.TIME].iloc[-1]
 
 
+def test_a_record_is_known_by_the_model_it_simulates(campaign, monkeypatch):
+    """A config logged at another rate is simulated as the same record (record_config logs
+    every plant step): the diagnosis' evidence and its candidate scores ask for it that way."""
+    import copy
+
+    config, runs = campaign
+    original = verdict._record_frame
+    with verdict.remembered_records():
+        verdict.simulate_records(config, runs[:1], None, None, until_onset=False)
+        counted = []
+        monkeypatch.setattr(verdict, "_record_frame", lambda j: counted.append(j) or original(j))
+        fine = copy.deepcopy(config)
+        fine.numerics.log_period_s = fine.numerics.time_step_s
+        verdict.simulate_records(fine, runs[:1], None, None, until_onset=True)
+        assert not counted
+        other = copy.deepcopy(config)
+        other.maneuver.throttle_level = 0.9  # another model: simulated
+        verdict.simulate_records(other, runs[:1], None, None, until_onset=True)
+        assert len(counted) == 1
+
+
 def test_a_remembered_record_is_a_copy(campaign):
     config, runs = campaign
     with verdict.remembered_records():

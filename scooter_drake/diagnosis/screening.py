@@ -25,12 +25,22 @@ before it is fitted. N is the most any N_eff can be, so the drop is the largest 
 could show, and the threshold is ``SCREEN_FRACTION`` of ``ln N``: below it, ``N_eff x drop / N <
 ln N_eff`` for any N_eff between about 2 and N (delta BIC > 0: the candidate cannot enter).
 
-The prediction is optimistic where it matters: a concave quadratic (or one whose vertex lies
+The prediction is optimistic for a smooth objective: a concave quadratic (or one whose vertex lies
 beyond a bound) is minimised at the end of the range, a long extrapolation that predicts a
 large drop, so such a candidate is fitted. A candidate the screen passes is fitted by the same
 BOBYQA from the same start, which asks for the same three points first: they are taken from
 the screen, so its result is bit-equal to a fit without the screen and costs no simulation more
-(:func:`~scooter_drake.diagnosis.attribution.screen_or_fit`). Multi-parameter candidates (a
+(:func:`~scooter_drake.diagnosis.attribution.screen_or_fit`).
+
+What the screen cannot see: a dip narrower than its points, on an objective far from a
+quadratic. Under the other tyre law of ``tests/test_diagnosis_real.py`` (nothing injected),
+the objective of rolling resistance rises through its three points (C_rr 0, 0.0075, 0.015):
+screened. Fitted without the screen it stops at C_rr = 0.0014 (5 % of the range) with delta
+BIC -12.4 and a held-out delta of -34.5: significant, and then rejected as implausible (below
+the plausible 0.003-0.03), so the verdict is the same either way (session 15). A real effect that
+small, on a model that wrong, would be missed by the screen and by the plausibility test alike.
+
+Multi-parameter candidates (a
 brake lag's dead time and time constant, three gyro biases) are always fitted: BOBYQA's first
 points give no mixed curvature, and a quadratic without it is not optimistic.
 """

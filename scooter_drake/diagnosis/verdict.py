@@ -169,11 +169,13 @@ def remembered_records():
 
 
 def _memo_key(job, until_onset: bool) -> tuple:
+    """The model as the record simulates it (:func:`record_config`: the log period, the onset
+    and the level of the run, the braking to its stop), the run, the cut-off factor, the span."""
     config, run, factor, _ = job
     values = np.ascontiguousarray(run.data.to_numpy(dtype=float))
     digest = hashlib.sha256(values.tobytes()).hexdigest()
     run_key = (run.run_id, float(run.t_brake_s), float(run.braking_level), digest)
-    return results_key(config), run_key, factor, until_onset
+    return results_key(record_config(config, run)), run_key, factor, until_onset
 
 
 def _remembered(job) -> pd.DataFrame | None:
