@@ -227,7 +227,7 @@ def screen_or_fit(model: EffectModel, held_out_runs=(), *, max_evaluations: int 
     costs = first.history["cost"].to_numpy()
     drop = screening.predicted_drop(first.history[p.name].to_numpy(), costs, p.lower,
                                     p.upper, fit.objective, fit.n)  # fmt: skip
-    if np.any(costs >= FitScore(model, ()).diverged) or screening.worth_fitting(drop, fit.n):
+    if np.any(costs >= FitScore.diverged) or screening.worth_fitting(drop, fit.n):
         result = fit_candidate(model, held_out_runs, max_evaluations=max_evaluations,
                                objective=objective)  # fmt: skip
         result.predicted_drop = drop

@@ -43,7 +43,8 @@ def _package_version() -> str:
         return "unknown"
 
 
-def _run_digest(run) -> list:
+def run_digest(run) -> list:
+    """[run id, onset, SHA-256 of its data]: the run as a key (checkpoints, remembered records)."""
     values = np.ascontiguousarray(run.data.to_numpy(dtype=float))
     return [run.run_id, float(run.t_brake_s), hashlib.sha256(values.tobytes()).hexdigest()]
 
@@ -59,8 +60,8 @@ def fit_key(model, held_out_runs, max_evaluations: int) -> str:
         "base": results_key(model.base),
         "effects": list(model.effect_names),
         "parameters": [(p.path, p.lower, p.upper) for p in (model.parameters or ())],
-        "fit": [_run_digest(r) for r in model.runs],
-        "held": [_run_digest(r) for r in held_out_runs],
+        "fit": [run_digest(r) for r in model.runs],
+        "held": [run_digest(r) for r in held_out_runs],
         "speed": sorted((k, float(v)) for k, v in model.speed_factor.items()),
         "signals": list(model.signals),
         "window": [model.pre_s, model.post_s, model.settle_s],

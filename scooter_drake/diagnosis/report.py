@@ -430,8 +430,8 @@ def diagnose(
     campaign = _prepare_campaign(raw, model, signals, fit_levels, onset, match_speeds)
     c = campaign
     checkpoint = FitCheckpoint(out_dir / "checkpoint")
-    memo = remembered_records()  # the base model's records made once (verdict.py)
-    with memo, make_executor(workers=workers, scheduler=scheduler) as executor:
+    # the base model's records made once (verdict.remembered_records)
+    with remembered_records(), make_executor(workers=workers, scheduler=scheduler) as executor:
         evidence = Evidence.of(model, c.runs, c.signals, c.noise, c.speed_factor, executor)
         analysis = _residual_analysis(model, c.runs, c.signals)
         evidence.force_law = next((law for law in analysis[2] if law.unit == "N"), None)

@@ -37,7 +37,6 @@ import collections
 import contextlib
 import copy
 import dataclasses
-import hashlib
 import math
 
 import numpy as np
@@ -130,16 +129,21 @@ def simulate_records(
     (as in :meth:`~scooter_drake.diagnosis.attribution.EffectModel.simulate`).
     """
     jobs = [(config, run, (speed_factor or {}).get(run.run_id), until_onset) for run in runs]
-    known = [_remembered(job) for job in jobs]
+    keys = [_memo_keys(job) for job in jobs] if _MEMO is not None else [None] * len(jobs)
+    known = [_remembered(job, k) for job, k in zip(jobs, keys, strict=True)]
     todo = [job for job, frame in zip(jobs, known, strict=True) if frame is None]
     made = iter(
         executor.map(_record_frame, todo) if executor is not None else map(_record_frame, todo)
     )
     frames = {}
-    for job, frame in zip(jobs, known, strict=True):
-        frame = next(made) if frame is None else frame
-        _remember(job, frame)
-        kept = _MEMO is not None and frame is not None  # the caller may change its copy
+    for job, k, frame in zip(jobs, keys, known, strict=True):
+        if frame is None:
+            frame = next(made)
+            if k is not None and frame is not None:
+                _MEMO[k[0]] = frame
+                while len(_MEMO) > MEMO_SIZE:
+                    _MEMO.popitem(last=False)
+        kept = k is not None and frame is not None  # the caller may change its copy
         frames[job[1].run_id] = frame.copy() if kept else frame
     return frames
 
@@ -154,11 +158,11 @@ def remembered_records():
 
     A diagnosis simulates the base model's records more than once: the whole-record evidence,
     then its scores through the braking and up to the onset. A simulation is deterministic, so
-    the frame is kept, keyed by the model (:func:`~scooter_drake.config.results_key`), the run
-    (its id, onset, level and a digest of its data), the cut-off factor and the span; a record
-    up to the onset is the first part of the same record through the braking (the same steps
-    up to its end), so it is cut from it. Candidate fits on workers are not affected (their
-    frames differ at every x).
+    the frame is kept, keyed by the model as the record simulates it (:func:`record_config`),
+    the run (its id, onset, level and a digest of its data), the cut-off factor and the span; a
+    record up to the onset is the first part of the same record through the braking (the same
+    steps up to its end), so it is cut from it. Candidate fits on workers are not affected
+    (their frames differ at every x).
     """
     global _MEMO
     outer, _MEMO = _MEMO, collections.OrderedDict()
@@ -168,34 +172,27 @@ def remembered_records():
         _MEMO = outer
 
 
-def _memo_key(job, until_onset: bool) -> tuple:
-    """The model as the record simulates it (:func:`record_config`: the log period, the onset
-    and the level of the run, the braking to its stop), the run, the cut-off factor, the span."""
-    config, run, factor, _ = job
-    values = np.ascontiguousarray(run.data.to_numpy(dtype=float))
-    digest = hashlib.sha256(values.tobytes()).hexdigest()
-    run_key = (run.run_id, float(run.t_brake_s), float(run.braking_level), digest)
-    return results_key(record_config(config, run)), run_key, factor, until_onset
+def _memo_keys(job) -> tuple:
+    """(the key of ``job``'s record, the key of the same record through the braking)."""
+    from scooter_drake.diagnosis.checkpoint import run_digest
+
+    config, run, factor, until_onset = job
+    model = results_key(record_config(config, run))
+    run_key = (*run_digest(run), float(run.braking_level))
+    return (model, run_key, factor, until_onset), (model, run_key, factor, False)
 
 
-def _remembered(job) -> pd.DataFrame | None:
-    if _MEMO is None:
+def _remembered(job, keys) -> pd.DataFrame | None:
+    if keys is None:
         return None
-    frame = _MEMO.get(_memo_key(job, job[3]))
+    frame = _MEMO.get(keys[0])
     if frame is None and job[3]:  # up to the onset: the first part of the whole record
-        whole = _MEMO.get(_memo_key(job, False))
+        whole = _MEMO.get(keys[1])
         if whole is not None:
             end = float(job[1].t_brake_s) + ONSET_TAIL_S + 0.5 * job[0].numerics.time_step_s
             frame = whole[whole[TIME] <= end].copy()
+            _MEMO[keys[0]] = frame
     return frame
-
-
-def _remember(job, frame) -> None:
-    if _MEMO is None or frame is None:
-        return
-    _MEMO[_memo_key(job, job[3])] = frame
-    while len(_MEMO) > MEMO_SIZE:
-        _MEMO.popitem(last=False)
 
 
 def _record_frame(job):
