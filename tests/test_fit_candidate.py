@@ -33,7 +33,7 @@ class BowlModel:
     def _f(self, x) -> float:
         return float((x[0] - MINIMUM) ** 2 + 1e-7 * np.sin(1e5 * x[0]))
 
-    def objective_and_frames(self, x):
+    def objective_and_frames(self, x, executor=None):
         self.simulations.append(np.array(x, dtype=float))
         return self._f(x), {"fit_run": np.array(x, dtype=float)}
 
@@ -47,7 +47,7 @@ class BowlModel:
             rss_w=f * 1000.0, n=1000, rho=0.0, per_signal=pd.DataFrame(), j=f * 1000.0
         )
 
-    def score_at(self, x, runs=None):
+    def score_at(self, x, runs=None, executor=None):
         self.simulations.append(np.array(x, dtype=float))
         return self.score_frames({"fit_run": np.array(x, dtype=float)}, ("fit_run",))
 

@@ -35,7 +35,7 @@ class StandIn:
         self.shape, self.rho = shape, rho
         self.simulations = []
 
-    def objective_and_frames(self, x):
+    def objective_and_frames(self, x, executor=None):
         self.simulations.append(float(x[0]))
         return float(self.shape(x[0])), {"fit_run": float(x[0])}
 
@@ -47,7 +47,7 @@ class StandIn:
         f, rho = float(self.shape(x)), float(self.rho(x))
         return ResidualScore(rss_w=f * N, n=N, rho=rho, per_signal=pd.DataFrame(), j=f * N)
 
-    def score_at(self, x, runs=None):
+    def score_at(self, x, runs=None, executor=None):
         self.simulations.append(float(x[0]))
         return self.score_frames({"fit_run": float(x[0])}, ("fit_run",))
 
@@ -148,7 +148,7 @@ def test_multi_parameter_candidates_are_always_fitted():
             b = Parameter("brake_actuation.lag_s", "effects.brake_actuation.lag_s", 0, 0.2, 0)
             self.parameters = ParameterSet([a, b])
 
-        def objective_and_frames(self, x):
+        def objective_and_frames(self, x, executor=None):
             self.simulations.append(tuple(x))
             f = 2.0 + float(np.sum(x))  # no evidence: a screen would drop it
             return f, {"fit_run": f}
@@ -157,7 +157,7 @@ def test_multi_parameter_candidates_are_always_fitted():
             f = frames[runs[0]]
             return ResidualScore(rss_w=f * N, n=N, rho=0.0, per_signal=pd.DataFrame(), j=f * N)
 
-        def score_at(self, x, runs=None):
+        def score_at(self, x, runs=None, executor=None):
             return self.score_frames(self.objective_and_frames(x)[1], ("fit_run",))
 
     result = attribution.screen_or_fit(Pair(), max_evaluations=10)

@@ -96,3 +96,148 @@ def test_cruise_states_made_on_workers_equal_those_made_here(campaign):
         assert a[key].time_s == b[key].time_s
         for x, y in zip(a[key].discrete_state, b[key].discrete_state, strict=True):
             np.testing.assert_array_equal(x, y)
+
+
+@pytest.fixture(scope="module")
+def drag_window(campaign):
+    """A candidate that acts before the onset, fitted on the window with the cruise speeds
+    matched: each run is simulated, then simulated again with its cut-off rematched."""
+    from scooter_drake.diagnosis.attribution import EffectModel, NoiseFloor, effect_parameters
+
+    config, runs = campaign
+    signals = ("ax_deck_mps2", "omega_rear_radps")
+    noise = NoiseFloor.from_runs(runs, signals)
+    model = EffectModel(config, ("aero_drag",), effect_parameters(["aero_drag"]), runs,
+                        noise, signals, record=False)  # fmt: skip
+    model.speed_factor = {run.run_id: 1.0 + 0.01 * i for i, run in enumerate(runs)}
+    return model.prepare(runs)
+
+
+def test_windows_simulated_on_workers_equal_those_simulated_here(drag_window):
+    from scooter_drake.executors import make_executor
+
+    model = drag_window
+    assert len(model.runs) >= 2 and not model.record and not model.after_onset
+    x = np.array([0.9])
+    here = model.simulate(x)
+    with make_executor(workers=2) as executor:
+        there = model.simulate(x, None, executor)
+        cost_there = model.objective_and_frames(x, executor)[0]
+    assert list(there) == list(here)
+    for key in here:
+        pd.testing.assert_frame_equal(there[key], here[key], check_exact=True)
+    assert cost_there == model(x)
+
+
+def test_a_fit_on_workers_is_the_fit_here_and_its_hessian_can_be_left_out(drag_window):
+    from scooter_drake.diagnosis.attribution import fit_candidate
+    from scooter_drake.executors import make_executor
+
+    here = fit_candidate(drag_window, max_evaluations=4)
+    with make_executor(workers=2) as executor:
+        there = fit_candidate(drag_window, max_evaluations=4, executor=executor,
+                              uncertainty=False)  # fmt: skip
+    np.testing.assert_array_equal(there.x, here.x)
+    assert there.fit.objective == here.fit.objective
+    assert there.evaluations == here.evaluations
+    assert np.isfinite(here.uncertainty).all() and np.isnan(there.uncertainty).all()
+    assert there.covariance is None
+
+
+@pytest.mark.parametrize(
+    "effect, values",
+    [
+        ("gyro_bias", {"trunk_y_radps": 0.01, "thigh_z_radps": -0.02, "shank_z_radps": 0.03}),
+        ("time_offset", {"offset_s": 0.013}),
+        ("imu_misalignment", {"pitch_rad": 0.05}),
+    ],
+)
+def test_a_measurement_only_effect_is_the_base_window_measured(campaign, effect, values):
+    """Its window is the base model's, simulated once, as its sensors report it: the same
+    frames as a simulation with the effect in the diagram (the anatomical rider, whose gyro
+    and body columns the effects change)."""
+    import copy
+
+    from scooter_drake.diagnosis.attribution import EffectModel, NoiseFloor, effect_parameters
+    from scooter_drake.effects import registry
+
+    config, runs = campaign
+    config = copy.deepcopy(config)
+    config.model.rider = "anatomical"
+    signals = ("ax_deck_mps2", "omega_rear_radps")
+    parameters = effect_parameters([effect])
+    model = EffectModel(config, (effect,), parameters, runs, NoiseFloor.from_runs(runs, signals),
+                        signals)  # fmt: skip
+    assert registry()[effect].measurement_only() and model.measured_only
+    x = np.array([values[name.split(".", 1)[1]] for name in parameters.names])
+    fast = model.simulate(x)
+    assert set(model.plain_frames) == {run.run_id for run in runs}
+    full = model.evaluator.simulate(x, model.cases(runs))  # the effect in the diagram
+    for key, frame in full.items():
+        changed = [c for c in frame if not frame[c].equals(model.plain_frames[key][c])]
+        assert changed, f"{effect} changed no column of {key}: the test could not fail"
+        pd.testing.assert_frame_equal(fast[key], frame, check_exact=True)
+        assert fast[key].attrs == frame.attrs
+    again = model.simulate(x)  # from the kept windows: nothing simulated
+    pd.testing.assert_frame_equal(again[runs[0].run_id], fast[runs[0].run_id], check_exact=True)
+
+
+def test_effects_that_change_the_dynamics_are_simulated():
+    from scooter_drake.effects import registry
+
+    dynamic = {"aero_drag", "brake_actuation", "lever_rate", "neuromuscular_delay",
+               "road_friction", "road_grade", "rolling_resistance", "tyre_relaxation",
+               "lumbar_compliance", "residual_force"}  # fmt: skip
+    known = registry()
+    assert dynamic <= set(known)
+    assert not any(known[name].measurement_only() for name in dynamic)
+    assert {n for n in known if known[n].measurement_only()} == {
+        "gyro_bias",
+        "time_offset",
+        "imu_misalignment",
+    }
+
+
+def test_a_record_with_a_sensor_effect_is_the_plain_record_measured(campaign, monkeypatch):
+    """Whole records of a model with a misaligned IMU (after a drag, which changes the dynamics):
+    the records of the model without it, remembered, measured with it; the same frames as the
+    records simulated with it in the diagram."""
+    import copy
+
+    from scooter_drake.diagnosis.verdict import split_sensors
+
+    config, runs = campaign
+    config = copy.deepcopy(config)
+    config.effects = {"aero_drag": {"cda_m2": 0.5}, "imu_misalignment": {"pitch_rad": 0.04}}
+    dynamic, sensors = split_sensors(config)
+    assert list(dynamic.effects) == ["aero_drag"] and [e.name for e, _ in sensors] == [
+        "imu_misalignment"
+    ]
+    factor = {run.run_id: 1.01 for run in runs}
+    jobs = [(config, run, factor[run.run_id], False) for run in runs]
+    direct = {job[1].run_id: verdict._record_frame(job) for job in jobs}  # in the diagram
+    original = verdict._record_frame
+    with verdict.remembered_records():
+        plain = verdict.simulate_records(dynamic, runs, factor, None)
+        counted = []
+        monkeypatch.setattr(verdict, "_record_frame", lambda j: counted.append(j) or original(j))
+        measured = verdict.simulate_records(config, runs, factor, None)
+    assert not counted  # the remembered plain records
+    for run in runs:
+        key = run.run_id
+        assert not measured[key]["ax_deck_mps2"].equals(plain[key]["ax_deck_mps2"])
+        pd.testing.assert_frame_equal(measured[key], direct[key], check_exact=True)
+
+
+def test_sensors_measured_before_a_grade_are_simulated_in_the_diagram():
+    """A grade corrects the accelerometer too; an IMU misalignment before it in the config is
+    applied first there, so the record is not split (the order would change the reading)."""
+    from scooter_drake.config import SimulationConfig
+    from scooter_drake.diagnosis.verdict import split_sensors
+
+    config = SimulationConfig()
+    config.effects = {"imu_misalignment": {"pitch_rad": 0.04}, "road_grade": {"grade_rad": 0.02}}
+    assert split_sensors(config) == (config, [])
+    config.effects = {"road_grade": {"grade_rad": 0.02}, "imu_misalignment": {"pitch_rad": 0.04}}
+    dynamic, sensors = split_sensors(config)
+    assert list(dynamic.effects) == ["road_grade"] and len(sensors) == 1

@@ -368,9 +368,11 @@ def test_a_rerun_from_a_checkpoint_is_the_run_of_the_other_cut_off(rider, effect
     assert np.max(np.abs(late.speed_mps - expected.speed_mps)) > 0.02
 
 
-def test_a_record_frame_is_the_same_with_and_without_the_rerun():
+@pytest.mark.parametrize("until_onset", [True, False])
+def test_a_record_frame_is_the_same_with_and_without_the_rerun(until_onset):
     """verdict._record_frame (the diagnosis' whole-record run, cut-off rematched) on both paths
-    of numerics.reuse_between_runs: the same frame, to the last bit."""
+    of numerics.reuse_between_runs: the same frame, to the last bit (through the braking, the
+    new path's first run ends just after the onset: its cruise speed is all it is run for)."""
     from types import SimpleNamespace
 
     from scooter_drake.diagnosis.verdict import _record_frame
@@ -382,11 +384,13 @@ def test_a_record_frame_is_the_same_with_and_without_the_rerun():
     )
     old = copy.deepcopy(config)
     old.numerics.reuse_between_runs = False
-    new_frame = _record_frame((config, run, 1.03, True))
+    new_frame = _record_frame((config, run, 1.03, until_onset))
     pd.testing.assert_frame_equal(
-        new_frame, _record_frame((old, run, 1.03, True)), check_exact=True
+        new_frame, _record_frame((old, run, 1.03, until_onset)), check_exact=True
     )
     assert new_frame["time_s"].iloc[-1] > run.t_brake_s  # the record through the onset
+    if not until_onset:  # and through the braking, to the stop
+        assert new_frame["speed_mps"].iloc[-1] < 0.1 < new_frame["speed_mps"].max()
 
 
 def test_same_drive_until_is_the_first_sample_at_the_lower_fade_speed():

@@ -126,8 +126,8 @@ class _KeepsBest:
     every cost it computed (a search that asks for a point again, as a fit after its screen
     does, is not simulated again) and the frames of the first point (the start)."""
 
-    def __init__(self, model: EffectModel):
-        self.model = model
+    def __init__(self, model: EffectModel, executor=None):
+        self.model, self.executor = model, executor  # the runs on ``executor`` when given
         self.cost, self.x, self.frames = math.inf, None, None
         self.known: dict = {}  # x.tobytes() -> cost
         self.first = None  # (x, frames) of the first point asked for
@@ -137,7 +137,7 @@ class _KeepsBest:
         key = x.tobytes()
         if key in self.known:
             return self.known[key]
-        cost, frames = self.model.objective_and_frames(x)
+        cost, frames = self.model.objective_and_frames(x, self.executor)
         self.known[key] = cost
         if self.first is None:
             self.first = (x, frames)
@@ -152,15 +152,24 @@ class _KeepsBest:
     def score(self, x) -> ResidualScore:
         if self.frames is not None and np.array_equal(self.x, x):
             return self.model.score_frames(self.frames, self.model.runs)
-        return self.model.score_at(x)
+        return self.model.score_at(x, None, self.executor)
 
 
 def fit_candidate(
-    model: EffectModel, held_out_runs=(), *, max_evaluations: int = 40, objective=None
+    model: EffectModel,
+    held_out_runs=(),
+    *,
+    max_evaluations: int = 40,
+    objective=None,
+    executor=None,
+    uncertainty: bool = True,
 ):
     """Fit ``model``'s effect parameters (BOBYQA, to :data:`FIT_RESOLUTION`) and score it on
     fitting and held-out runs (``objective``: a :class:`_KeepsBest` of ``model`` that already
-    holds some points, from :func:`screen_or_fit`).
+    holds some points, from :func:`screen_or_fit`). Each evaluation's runs on ``executor`` when
+    given (a fit in the main process; a fit on a worker simulates there). ``uncertainty``: the
+    parameters' deviations from the finite-difference Hessian, k (k + 3) / 2 simulations more
+    for k parameters (False: nan, no covariance).
 
     ``max_evaluations`` is the budget per fitted parameter: a brake lag's dead time and time
     constant trade against each other along a narrow valley, and with 40 evaluations for both
@@ -171,7 +180,7 @@ def fit_candidate(
     from scooter_drake.tuning.solvers import solve
 
     start = time.perf_counter()
-    objective = objective or _KeepsBest(model)
+    objective = objective or _KeepsBest(model, executor)
     result = solve(
         TuningProblem(model.parameters, objective),
         method="bobyqa",
@@ -184,9 +193,11 @@ def fit_candidate(
     )
     x = np.asarray(result.x, dtype=float)
     fit = objective.score(x)
-    held = model.score_at(x, held_out_runs) if held_out_runs else None
-    h = identifiability.hessian(model, model.parameters, x, fit.objective)
-    sigma, c = identifiability.covariance(h, fit.n_eff)
+    held = model.score_at(x, held_out_runs, executor) if held_out_runs else None
+    sigma, c = np.full(len(x), np.nan), None
+    if uncertainty:
+        h = identifiability.hessian(model, model.parameters, x, fit.objective)
+        sigma, c = identifiability.covariance(h, fit.n_eff)
     return CandidateResult(
         name="+".join(model.effect_names),
         x=x,
@@ -472,7 +483,7 @@ def candidate_table(results, base_scores: dict):
 
 def deletion_tests(
     base: SimulationConfig, joint: CandidateResult, fit_runs, held_out_runs, noise, signals,
-    base_scores, speed_factor: dict | None = None,
+    base_scores, speed_factor: dict | None = None, executor=None,
 ) -> pd.DataFrame:  # fmt: skip
     """Does each effect of a fitted multi-effect model earn its place? One row per effect.
 
@@ -480,7 +491,7 @@ def deletion_tests(
     same model without that effect (its parameters at their neutral values, the others
     frozen): ``delta BIC`` with the final model's effective sample count, and the held-out
     log-likelihood ratio. An effect stays when both pass the thresholds of
-    :func:`candidate_table` (``significant``).
+    :func:`candidate_table` (``significant``). The runs of each score on ``executor`` when given.
     """
     names = joint.name.split("+")
     fit_runs, held_out_runs = tuple(fit_runs), tuple(held_out_runs)
@@ -496,8 +507,8 @@ def deletion_tests(
                                 through_braking=joint.through_braking)  # fmt: skip
             model.speed_factor = dict(speed_factor or {})
             x = joint.x[keep]
-            without_fit = model.score_at(x)
-            without_held = model.score_at(x, held_out_runs) if held_out_runs else None
+            without_fit = model.score_at(x, None, executor)
+            without_held = model.score_at(x, held_out_runs, executor) if held_out_runs else None
             k = len(keep)
         else:
             if fit_mode(joint) not in base_scores:
@@ -505,7 +516,7 @@ def deletion_tests(
                                     record=joint.record,
                                     through_braking=joint.through_braking)  # fmt: skip
                 plain.speed_factor = dict(speed_factor or {})
-                base_scores[fit_mode(joint)] = plain_scores(plain, held_out_runs)
+                base_scores[fit_mode(joint)] = plain_scores(plain, held_out_runs, executor)
             without_fit, without_held = base_scores[fit_mode(joint)]
             k = 0
         row = {

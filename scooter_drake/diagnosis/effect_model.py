@@ -43,8 +43,8 @@ from scooter_drake.diagnosis.likelihood import (
     cell_labels,
     score,
 )
-from scooter_drake.effects import registry
-from scooter_drake.evaluation.evaluator import Case, ModelEvaluator
+from scooter_drake.effects import active_effects, registry
+from scooter_drake.evaluation.evaluator import Case, ModelEvaluator, case_config
 from scooter_drake.parameters import ParameterSet
 
 DEFAULT_SIGNALS = (
@@ -124,6 +124,7 @@ class EffectModel:
     def __post_init__(self):
         self.speed_factor: dict = {}  # run_id -> measured / model cruise wheel speed (match_speeds)
         self.cells: dict = {}  # run_id -> likelihood.cell_labels of the base model (no effects)
+        self.plain_frames: dict = {}  # run_id -> the base model's window (measured_only)
         if self.record is None:
             self.record = bool(self.effect_names) and not self.after_onset
         if self.through_braking is None:
@@ -143,6 +144,19 @@ class EffectModel:
             lead_s=lead,
             cruise_from_base=True,
             cruise_base=self.base,
+        )
+
+    @property
+    def measured_only(self) -> bool:
+        """Whether every effect changes only what the sensors report
+        (``Effect.measurement_only``) and acts after the onset: the model then simulates as the
+        base model, whose window is simulated once per run (:meth:`simulate`)."""
+        known, on_base = registry(), self.base.effects or {}
+        return (
+            bool(self.effect_names)
+            and not self.record
+            and self.after_onset
+            and all(known[n].measurement_only() and n not in on_base for n in self.effect_names)
         )
 
     @property
@@ -222,14 +236,51 @@ class EffectModel:
         gives the run's speed: each run is simulated again with its cut-off rescaled by the
         measured over the simulated speed before the onset, so the cruise speed stays a
         per-run nuisance and the effect is judged by what it does to the braking.
+
+        On ``executor`` the runs are simulated in parallel, a record as a whole
+        (:func:`~scooter_drake.diagnosis.verdict.simulate_records`), a window with its rematched
+        run as one task (the cruise states made first: :meth:`prepare`).
         """
         runs = self.runs if runs is None else runs
         if self.record:  # the runs on ``executor`` when given (verdict.simulate_records)
             return self._simulate_records(x, runs, executor)
+        if self.measured_only:
+            return self._measured(x, runs, executor)
+        if executor is not None and len(runs) > 1:  # one task per run (_window_job)
+            if not self.evaluator.knows_cruises(self.cases(runs)):
+                self.prepare(runs, executor)  # else each task would make its own
+            slim = self._slim()
+            jobs = [(slim, np.asarray(x, dtype=float), run) for run in runs]
+            return {k: f for frames in executor.map(_window_job, jobs) for k, f in frames.items()}
         frames = self.evaluator.simulate(x, self.cases(runs))
         if self.speed_factor and not self.after_onset:
             frames = self.evaluator.simulate(x, self._rematched(frames, runs))
         return frames
+
+    def _measured(self, x, runs, executor=None) -> dict:
+        """The base model's windows (simulated once per run and kept) as the sensors of the
+        effects at ``x`` report them: the same frames as a simulation with the effects on, which
+        add no system (tests/test_shared_simulations.py)."""
+        missing = tuple(run for run in runs if run.run_id not in self.plain_frames)
+        if missing:
+            plain = self.plain_as(record=False).share_cruise_states(self)
+            self.plain_frames.update(plain.simulate(np.zeros(0), missing, executor))
+        config = self.config_at(x)
+        frames = {}
+        for case in self.cases(runs):
+            frame, measuring = self.plain_frames[case.key].copy(), case_config(config, case)
+            for effect, values in active_effects(measuring):  # the base's are measured
+                if effect.name in self.effect_names:
+                    frame = effect.measure(frame, values, measuring)
+            frames[case.key] = frame
+        return frames
+
+    def _slim(self) -> "EffectModel":
+        """A copy that simulates as this one and travels light: without the fitting runs and
+        the cells (a window task gets its run with it)."""
+        slim = copy.copy(self)
+        slim.runs, slim.cells, slim.plain_frames = (), {}, {}
+        return slim
 
     def _simulate_records(self, x, runs, executor=None) -> dict:
         """Whole-record frames (cruise speeds rematched with the effect on, as above)."""
@@ -301,13 +352,20 @@ class EffectModel:
         """The fit objective :attr:`ResidualScore.objective` (0: every cell at the noise)."""
         return self.objective_and_frames(x)[0]
 
-    def objective_and_frames(self, x) -> tuple:
-        """(the fit objective, the fitting runs' frames; None if the model diverged) at ``x``."""
+    def objective_and_frames(self, x, executor=None) -> tuple:
+        """(the fit objective, the fitting runs' frames; None if the model diverged) at ``x``
+        (the runs on ``executor`` when given)."""
         from scooter_drake.simulate import SimulationDivergedError
 
         score = FitScore(self, self.runs)
         try:
-            frames = self.simulate(np.asarray(x, dtype=float))
+            frames = self.simulate(np.asarray(x, dtype=float), None, executor)
         except SimulationDivergedError:
             return score.diverged, None
         return score(frames), frames
+
+
+def _window_job(job) -> dict:
+    """The frame of one run's window (and its rematched run) at x, on a worker."""
+    model, x, run = job
+    return model.simulate(x, (run,))

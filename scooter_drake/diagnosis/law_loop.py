@@ -166,6 +166,7 @@ def close_law_loop(
     search_span: float = 2.0,
     height_fraction: float | None = None,
     fit_height: bool = False,
+    executor=None,
 ) -> LawLoopResult | None:
     """Turn a significant force law into ``residual_force``, fit it in closed loop, score it.
 
@@ -193,6 +194,9 @@ def close_law_loop(
         origin (default the effect's: 1, at the CoM; 0: at the deck's pitch axis).
     fit_height : bool
         Fit the height too (from ``height_fraction``, default 1), within 0-1.5.
+    executor : optional
+        An open :func:`~scooter_drake.executors.make_executor`: the cruise states and each
+        evaluation's runs are simulated there in parallel (the same numbers as here).
 
     Returns
     -------
@@ -212,11 +216,15 @@ def close_law_loop(
     model = EffectModel(placed, (EFFECT,), parameters, fit_runs, noise, signals, record=record)
     base = EffectModel(base_config, (), None, fit_runs, noise, signals, record=record)
     base.speed_factor = dict(speed_factor or {})
-    fit_before = base.score_at(np.zeros(0))
-    held_before = base.score_at(np.zeros(0), held_runs) if held_runs else None
+    base.prepare(runs, executor)
+    fit_before = base.score_at(np.zeros(0), None, executor)
+    held_before = base.score_at(np.zeros(0), held_runs, executor) if held_runs else None
     model.speed_factor = dict(base.speed_factor)
-    model.share_cruise_states(base).share_cells(base).prepare(runs)
-    result = fit_candidate(model, held_runs, max_evaluations=max_evaluations)
+    model.share_cruise_states(base).share_cells(base).prepare(runs, executor)
+    # the coefficients' deviations are not reported (the law's are): no Hessian
+    result = fit_candidate(
+        model, held_runs, max_evaluations=max_evaluations, executor=executor, uncertainty=False
+    )
     fitted = dict(zip(result.names, result.x, strict=True))
     return LawLoopResult(
         law=law,

@@ -335,8 +335,11 @@ def _forward_selection(
     return _Selection(tables, chosen, augmented, scores), results_of
 
 
-def _final_check(model, selection: _Selection, results_of, campaign: _Campaign, max_evaluations):
-    """Refit the chosen effects together, keep those the deletion test keeps, refit those.
+def _final_check(
+    model, selection: _Selection, results_of, campaign: _Campaign, max_evaluations, executor=None
+):
+    """Refit the chosen effects together, keep those the deletion test keeps, refit those (the
+    runs of each evaluation on ``executor``).
 
     Updates ``selection`` in place (nothing to do when no effect was chosen).
     """
@@ -344,16 +347,19 @@ def _final_check(model, selection: _Selection, results_of, campaign: _Campaign, 
     if not chosen:
         return
     if len(chosen) > 1:
-        joint = _joint_refit(model, chosen, selection.augmented, campaign, max_evaluations)
+        joint = _joint_refit(
+            model, chosen, selection.augmented, campaign, max_evaluations, executor
+        )
     else:
         joint = results_of[chosen[0]]
     c = campaign
     deletion = deletion_tests(
-        model, joint, c.fit, c.held, c.noise, c.signals, selection.scores, c.speed_factor
-    )
+        model, joint, c.fit, c.held, c.noise, c.signals, selection.scores, c.speed_factor,
+        executor,
+    )  # fmt: skip
     kept = [n for n in chosen if deletion.set_index("effect").loc[n, "significant"]]
     if kept and kept != chosen:  # refit what stays
-        joint = _joint_refit(model, kept, selection.augmented, campaign, max_evaluations)
+        joint = _joint_refit(model, kept, selection.augmented, campaign, max_evaluations, executor)
     selection.joint, selection.deletion, selection.entered = joint, deletion, tuple(chosen)
     selection.chosen = kept
     selection.augmented = with_values(model, joint) if kept else copy.deepcopy(model)
@@ -440,17 +446,17 @@ def diagnose(
             max_evaluations=max_evaluations, progress=progress, executor=executor,
             checkpoint=checkpoint,
         )  # fmt: skip
-        _final_check(model, selection, results_of, campaign, max_evaluations)
+        _final_check(model, selection, results_of, campaign, max_evaluations, executor)
         paper_runs, cost_signals, before, after = _before_after(model, selection, campaign)
         diagnosis = _diagnosis_of(selection, campaign, evidence, before, after, analysis)
         diagnosis.sensor_check, disagree = _sensor_check(
             model, selection, campaign, executor, max_evaluations
         )
         diagnosis.notes += disagree
-    if not diagnosis.adequate:
-        diagnosis.law_loop, diagnosis.law_loop_note = _close_force_law(
-            model, diagnosis, campaign, max_evaluations
-        )
+        if not diagnosis.adequate:
+            diagnosis.law_loop, diagnosis.law_loop_note = _close_force_law(
+                model, diagnosis, campaign, max_evaluations, executor
+            )
     diagnosis.model_choice = model_choice + _left_out(campaign, model)
     diagnosis.wall_time_s = time.perf_counter() - start
     base_fit, base_held = selection.scores[WINDOW]  # the braking window's
@@ -519,7 +525,7 @@ def _identification_notes(selection, chosen) -> list:
     return selection.joint.identification_notes()
 
 
-def _close_force_law(model, diagnosis: Diagnosis, campaign: _Campaign, max_evaluations):
+def _close_force_law(model, diagnosis: Diagnosis, campaign: _Campaign, max_evaluations, executor):
     """(LawLoopResult, "") for the base model's significant force law turned into the generic
     effect ``residual_force`` on the base model and fitted in closed loop, with its height;
     (None, why) else. The law is of the base model's residual: it may stand for an effect the
@@ -536,11 +542,12 @@ def _close_force_law(model, diagnosis: Diagnosis, campaign: _Campaign, max_evalu
     result = close_law_loop(
         force[0], model, c.fit, c.held, c.noise, c.signals,
         speed_factor=c.speed_factor, max_evaluations=max_evaluations, fit_height=True,
+        executor=executor,
     )  # fmt: skip
     return result, "" if result is not None else "the law could not be closed"
 
 
-def _joint_refit(model, chosen, augmented, campaign: _Campaign, max_evaluations):
+def _joint_refit(model, chosen, augmented, campaign: _Campaign, max_evaluations, executor=None):
     """Refit the chosen effects' parameters together, from the values of the forward steps."""
     start = {f"{name}.{k}": v for name in chosen for k, v in augmented.effects[name].items()}
     parameters = ParameterSet(
@@ -549,4 +556,4 @@ def _joint_refit(model, chosen, augmented, campaign: _Campaign, max_evaluations)
     c = campaign
     joint = EffectModel(model, tuple(chosen), parameters, tuple(c.fit), c.noise, tuple(c.signals))
     joint.speed_factor = dict(c.speed_factor or {})
-    return fit_candidate(joint, tuple(c.held), max_evaluations=max_evaluations)
+    return fit_candidate(joint, tuple(c.held), max_evaluations=max_evaluations, executor=executor)

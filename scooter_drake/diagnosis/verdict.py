@@ -127,7 +127,15 @@ def simulate_records(
     the measured over the simulated speed just before the onset, so that the model, whatever
     effects it carries, cruises at the run's speed: the cruise speed is a per-run nuisance
     (as in :meth:`~scooter_drake.diagnosis.attribution.EffectModel.simulate`).
+
+    Effects that change only what the sensors report (``Effect.measurement_only``) are not
+    simulated: the records of the model without them are, and measured with them (a gyro bias
+    on the base model's records is those records, remembered, plus the bias).
     """
+    dynamic, sensors = split_sensors(config)
+    if sensors:
+        frames = simulate_records(dynamic, runs, speed_factor, executor, until_onset)
+        return {run_id: _measured(frame, sensors, config) for run_id, frame in frames.items()}
     jobs = [(config, run, (speed_factor or {}).get(run.run_id), until_onset) for run in runs]
     keys = [_memo_keys(job) for job in jobs] if _MEMO is not None else [None] * len(jobs)
     known = [_remembered(job, k) for job, k in zip(jobs, keys, strict=True)]
@@ -146,6 +154,37 @@ def simulate_records(
         kept = k is not None and frame is not None  # the caller may change its copy
         frames[job[1].run_id] = frame.copy() if kept else frame
     return frames
+
+
+def split_sensors(config: SimulationConfig) -> tuple:
+    """(``config`` without its measurement-only effects, those effects as (effect, values)):
+    (``config``, []) when there are none, or when one of them comes before an effect that
+    changes the dynamics and the frame too (a grade's accelerometer term): the sensors are
+    then measured in the config's order, as the diagram does."""
+    from scooter_drake.effects import Effect, active_effects
+
+    effects = active_effects(config)
+    sensor = [effect.measurement_only() for effect, _ in effects]
+    if not any(sensor):
+        return config, []
+    first = sensor.index(True)
+    later = [e for (e, _), s in zip(effects[first:], sensor[first:], strict=True) if not s]
+    if any(type(e).measure is not Effect.measure for e in later):
+        return config, []
+    dynamic = copy.deepcopy(config)
+    sensors = [pair for pair, s in zip(effects, sensor, strict=True) if s]
+    names = {effect.name for effect, _ in sensors}
+    dynamic.effects = {k: v for k, v in config.effects.items() if k not in names}
+    return dynamic, sensors
+
+
+def _measured(frame: pd.DataFrame | None, sensors, config) -> pd.DataFrame | None:
+    """``frame`` as the measurement-only effects ``sensors`` report it (None stays None)."""
+    if frame is None:
+        return None
+    for effect, values in sensors:
+        frame = effect.measure(frame, values, config)
+    return frame
 
 
 _MEMO: collections.OrderedDict | None = None  # see remembered_records
@@ -215,10 +254,12 @@ def _record_frame(job):
             frame = simulate(first_config)
         elif not config.numerics.reuse_between_runs:  # the old path: both runs from rest
             frame = simulate(rematched(simulate(first_config)))
-        else:
+        else:  # the first run only to measure its cruise speed: up to just after the onset
+            first_config = record_config(config, run, factor, until_onset=True)
             first = simulate_checkpointed(first_config)
             second_config = rematched(first.frame)
             # the two runs differ in the motor cut-off only: the same until the speed nears it
+            # (and the first run up to its onset is the first part of its whole record)
             frame = first.rerun(
                 second_config, same_drive_until(first.raw, first_config, second_config)
             )

@@ -123,6 +123,17 @@ class Effect:
     def measure(self, frame, values: dict, config):
         return frame
 
+    @classmethod
+    def measurement_only(cls) -> bool:
+        """True when the effect changes only what the sensors report (:meth:`measure`): it
+        overrides none of the hooks that build the model, so the model simulates as without it
+        (a gyro bias, a time offset, a misaligned IMU; the diagnosis simulates such a candidate
+        once, ``EffectModel``)."""
+        hooks = ("configure", "command_filter", "spatial_forces", "rider_torques")
+        return not cls.reads_rider_gains and all(
+            getattr(cls, hook) is getattr(Effect, hook) for hook in hooks
+        )
+
     # -- helpers ---------------------------------------------------------------------------
     @classmethod
     def defaults(cls) -> dict[str, float]:

@@ -220,6 +220,12 @@ class ModelEvaluator:
             self.cruise_states[key] = saved
             self._base_keys[case] = key
 
+    def knows_cruises(self, cases) -> bool:
+        """Whether the shared cruise states of ``cases`` are made (:meth:`prepare`)."""
+        return self.cruise_from_base and all(
+            self._base_keys.get(case.for_cruise()) in self.cruise_states for case in cases
+        )
+
     def prepare(self, cases=None, executor=None) -> ModelEvaluator:
         """Compute the shared cruise states of ``cases`` (default all) once, here or on
         ``executor`` (one state per run in parallel: a cruise is a simulation from rest to
