@@ -107,6 +107,15 @@ class Executor:
             out[i] = value
         return out
 
+    def map_chained(
+        self, first: Callable[[Any], Any], then: Callable[[Any, Any], Any], xs: Iterable[Any]
+    ) -> list[Any]:
+        """``[then(x, first(x)) for x in xs]``, in the order of ``xs``. Here each pair is one
+        task; :class:`ProcessExecutor` and :class:`DaskExecutor` start each ``then`` as soon as
+        its ``first`` is done, so that n two-stage tasks on w workers do not run in rounds of w
+        (3 speed-matched windows on 2 workers: 3/4 busy as one task each, session 16)."""
+        return self.map(_chained, [(first, then, x) for x in xs])
+
     def close(self) -> None:
         """Release workers (idempotent)."""
 
@@ -118,6 +127,11 @@ class Executor:
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(workers={self.workers})"
+
+
+def _chained(job):
+    first, then, x = job
+    return then(x, first(x))
 
 
 class SerialExecutor(Executor):
@@ -218,6 +232,46 @@ class ProcessExecutor(Executor):
                     raise WorkerLostError(_lost_message(len(pending), lost))
                 self._restart()
 
+    def map_chained(self, first, then, xs):
+        """See :meth:`Executor.map_chained`; a stage lost with a dead worker is submitted again
+        to a new pool (at most ``max_restarts`` times, then :class:`WorkerLostError`)."""
+        if self._pool is None:
+            raise RuntimeError("executor is closed")
+        xs = list(xs)
+        firsts, out, done, lost = {}, [None] * len(xs), set(), 0
+        while len(done) < len(xs):
+            futures = {}
+            try:
+                for i in sorted(set(range(len(xs))) - done):
+                    futures[self._submit_stage(first, then, xs[i], i, firsts)] = i
+                while futures:
+                    finished, _ = concurrent.futures.wait(
+                        futures, return_when=concurrent.futures.FIRST_COMPLETED
+                    )
+                    for future in finished:
+                        i, value = futures.pop(future), future.result()
+                        if i in firsts:
+                            out[i] = value
+                            done.add(i)
+                        else:
+                            firsts[i] = value
+                            futures[self._submit_stage(first, then, xs[i], i, firsts)] = i
+            except concurrent.futures.BrokenExecutor:
+                lost += 1
+                if lost > self.max_restarts:
+                    raise WorkerLostError(_lost_message(len(xs) - len(done), lost)) from None
+                self._restart()
+            finally:
+                for future in futures:
+                    future.cancel()
+        return out
+
+    def _submit_stage(self, first, then, x, i: int, firsts: dict):
+        """``then(x, firsts[i])`` when task ``i``'s first stage is done, else ``first(x)``."""
+        if i in firsts:
+            return self._pool.submit(then, x, firsts[i])
+        return self._pool.submit(first, x)
+
     def close(self) -> None:
         if self._pool is not None:
             self._pool.shutdown(wait=True, cancel_futures=True)
@@ -308,6 +362,26 @@ class DaskExecutor(Executor):
             raise WorkerLostError(f"{_lost_message(1, 1 + _allowed_failures())} ({err})") from None
         finally:
             for future in futures:
+                future.cancel()
+
+    def map_chained(self, first, then, xs):
+        """See :meth:`Executor.map_chained` (the scheduler starts each ``then`` when its
+        ``first`` is done)."""
+        from distributed import KilledWorker
+
+        if self._client is None:
+            raise RuntimeError("executor is closed")
+        xs = list(xs)
+        if not xs:
+            return []
+        firsts = self._client.map(first, xs, pure=False)
+        futures = self._client.map(then, xs, firsts, pure=False)
+        try:
+            return self._client.gather(futures)
+        except KilledWorker as err:
+            raise WorkerLostError(f"{_lost_message(1, 1 + _allowed_failures())} ({err})") from None
+        finally:
+            for future in firsts + futures:
                 future.cancel()
 
     def close(self) -> None:

@@ -99,9 +99,12 @@ def run(
     *,
     realtime_rate: float = 0.0,
     on_chunk=None,
+    stops=(),
+    on_stop=None,
 ) -> None:
     """Advance ``context`` to ``end_time_s`` in chunks, checking for divergence after each
-    (and calling ``on_chunk(context)`` then, when given).
+    (and calling ``on_chunk(context)`` then, when given); also stopping at each of ``stops``
+    [s] to call ``on_stop(context)`` (the diagram is discrete: where it stops changes nothing).
 
     With a Meshcat visualizer in the diagram the run is recorded, so that it can be replayed in
     the browser or saved as HTML (``meshcat.StaticHtml()``).
@@ -113,8 +116,9 @@ def run(
         visualizer.StartRecording(set_transforms_while_recording=True)
     simulator.Initialize()
     chunk = built.config.numerics.divergence_check_s
+    pending = sorted(t for t in stops if t < end_time_s - 1e-12)
     while context.get_time() < end_time_s - 1e-12:
-        target = min(context.get_time() + chunk, end_time_s)
+        target = min(context.get_time() + chunk, end_time_s, *pending[:1])
         try:
             simulator.AdvanceTo(target)
         except RuntimeError as err:
@@ -126,6 +130,9 @@ def run(
         _check_state(built, context)
         if on_chunk is not None:
             on_chunk(context)
+        if pending and context.get_time() >= pending[0] - 1e-12:
+            pending.pop(0)
+            on_stop(context)
     if visualizer is not None:
         visualizer.StopRecording()
         visualizer.PublishRecording()
@@ -337,6 +344,23 @@ def simulate_to(config: SimulationConfig, time_s: float, *, extra_systems=()) ->
 def cruise_state(config: SimulationConfig, *, lead_s: float = 0.5, extra_systems=()) -> SavedState:
     """The settled cruise ``lead_s`` before braking onset, for restarting braking runs from."""
     return simulate_to(config, config.maneuver.t_brake_s - lead_s, extra_systems=extra_systems)
+
+
+def cruise_states(config: SimulationConfig, leads_s, *, extra_systems=()) -> dict:
+    """{lead [s]: :func:`cruise_state` at that lead} from one simulation from rest (stopped at
+    each lead on the way: the states of one run from rest to each, bit for bit, as the diagram
+    is discrete; tests/test_shared_simulations.py)."""
+    leads = sorted({float(lead) for lead in leads_s}, reverse=True)  # the earliest first
+    t_b = config.maneuver.t_brake_s
+    built = MakeScooterDiagram(config, extra_systems=tuple(extra_systems))
+    context = built.diagram.CreateDefaultContext()
+    set_initial_state(built, context)
+    saved = []
+    stops = [t_b - lead for lead in leads[:-1]]
+    run(built, context, t_b - leads[-1], stops=stops,
+        on_stop=lambda c: saved.append(save_state(built, c, config)))  # fmt: skip
+    saved.append(save_state(built, context, config))
+    return dict(zip(leads, saved, strict=True))
 
 
 def simulate_from(

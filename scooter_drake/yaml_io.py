@@ -186,6 +186,10 @@ def parse(text: str, source: str | Path = "<string>") -> Any:
         raise YamlError(source, "YAML nested too deeply") from None
     except (ValueError, TypeError, OverflowError) as err:  # a tagged scalar: !!int abc
         raise YamlError(source, f"invalid YAML value: {err}") from None
+    except (IndexError, KeyError) as err:  # an empty tagged scalar: !!int, !!bool (PyYAML)
+        raise YamlError(
+            source, f"invalid YAML value: a tagged scalar without a value ({err!r})"
+        ) from None
     finally:
         loader.dispose()
 

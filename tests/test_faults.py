@@ -113,6 +113,20 @@ def test_process_pool_runs_the_tasks_of_a_killed_worker_again(tmp_path):
     assert len(started[killed_task]) == 2  # its task ran again, on a new worker
 
 
+def test_a_chained_map_runs_the_stage_of_a_killed_worker_again(tmp_path):
+    """A worker killed in a second stage: that stage runs again on a new pool, from its first
+    stage's result (not run again); every task's value once, in order."""
+    from fault_tasks import stage_one, stage_two
+
+    (tmp_path / "kill").touch()
+    tasks = [(i, str(tmp_path)) for i in range(4)]
+    with ProcessExecutor(2) as pool:
+        out = pool.map_chained(stage_one, stage_two, tasks)
+        assert pool.restarts == 1
+    assert (tmp_path / "killed").exists()
+    assert [value for value, *_ in out] == [10 * (i + 1) for i in range(4)]
+
+
 def test_workers_that_keep_dying_stop_the_batch_and_a_rerun_resumes(tmp_path):
     objective = partial(poisoned, folder=str(tmp_path), poison=3.0)
     X = np.arange(6.0).reshape(-1, 1)

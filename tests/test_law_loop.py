@@ -125,6 +125,45 @@ def test_the_closed_loop_finds_where_the_force_acts(campaign):
     assert min(result.fit_drop_percent, result.held_drop_percent) >= 95.0, result.describe()
 
 
+class _Stop(Exception):
+    """Raised in place of the fit: what is tested happens before it."""
+
+
+def test_the_loop_takes_the_base_cruise_states_it_is_given(campaign, monkeypatch):
+    """The base model's cruise states that the ranking made of the same runs (keyed by their
+    content), at its lead and on the way ``settle_s`` before the onset, where the law model
+    restarts, are not simulated again; without them, both are made."""
+    from scooter_drake.diagnosis import law_loop
+    from scooter_drake.diagnosis.attribution import EffectModel
+    from scooter_drake.evaluation import evaluator
+
+    c = campaign("lever_drag")
+    runs = tuple(c.fit) + tuple(c.held)
+    ranking = EffectModel(short(), (), None, tuple(c.fit), c.noise, tuple(c.signals))
+    ranking.prepare(runs)
+    made, leads, original = len(ranking.evaluator.cruise_states), [], evaluator.cruise_states
+
+    def counted(config, leads_s, **kwargs):
+        leads.extend(leads_s)
+        return original(config, leads_s, **kwargs)
+
+    def stop(*args, **kwargs):
+        raise _Stop
+
+    monkeypatch.setattr(evaluator, "cruise_states", counted)
+    monkeypatch.setattr(law_loop, "fit_candidate", stop)
+    law, (base_lead, settle) = c.laws["measured"], ranking.evaluator._leads()
+    assert base_lead < settle  # one cruise per cruise speed (the runs' levels share it)
+    assert {lead for _, lead in ranking.evaluator.cruise_states} == {base_lead, settle}
+    with pytest.raises(_Stop):
+        close_law_loop(law, short(), c.fit, c.held, c.noise, c.signals,
+                       cruise_states=ranking.evaluator.cruise_states)  # fmt: skip
+    assert not leads and len(ranking.evaluator.cruise_states) == made
+    with pytest.raises(_Stop):
+        close_law_loop(law, short(), c.fit, c.held, c.noise, c.signals)
+    assert leads.count(base_lead) == leads.count(settle) == made / 2 >= 1
+
+
 def test_a_law_outside_the_vocabulary_is_refused(campaign):
     law = campaign("lever_drag").laws["measured"]
     tyre = dataclasses.replace(law, terms=("slip_rear*Fz_rear",), coef={"slip_rear*Fz_rear": 1.0})

@@ -98,6 +98,65 @@ def test_cruise_states_made_on_workers_equal_those_made_here(campaign):
             np.testing.assert_array_equal(x, y)
 
 
+def test_the_records_of_a_fit_are_those_of_its_evidence_check(campaign, monkeypatch):
+    """The records a candidate's fit made at its fitted x (road friction: the whole record
+    through the braking, each run's cruise speed rematched; fitting and held-out runs), kept
+    for its evidence check, are those the check asks for: none simulated again, the frames
+    those of a simulation."""
+    import types
+
+    from scooter_drake.diagnosis.attribution import (
+        EffectModel,
+        NoiseFloor,
+        _remember,
+        effect_parameters,
+    )
+    from scooter_drake.diagnosis.evidence import with_values
+
+    config, runs = campaign
+    signals = ("ax_deck_mps2", "omega_rear_radps")
+    model = EffectModel(config, ("road_friction",), effect_parameters(["road_friction"]),
+                        runs[:1], NoiseFloor.from_runs(runs, signals), signals)  # fmt: skip
+    assert model.record and model.through_braking
+    model.speed_factor = {run.run_id: 1.02 - 0.01 * i for i, run in enumerate(runs)}
+    x = np.array([0.8])
+    made = {**model.simulate(x), **model.simulate(x, runs[1:])}  # as fit_candidate makes them
+    result = types.SimpleNamespace(x=x, names=model.parameters.names, records=made)
+    checked = with_values(config, result)  # the model the evidence check simulates
+    direct = verdict.simulate_records(checked, runs, model.speed_factor, None)
+    original = verdict._record_frame
+    with verdict.remembered_records():
+        _remember((model, runs[1:]), result)
+        counted = []
+        monkeypatch.setattr(verdict, "_record_frame", lambda j: counted.append(j) or original(j))
+        kept = verdict.simulate_records(checked, runs, model.speed_factor, None)
+    assert not counted and result.records is None
+    for run in runs:
+        pd.testing.assert_frame_equal(kept[run.run_id], direct[run.run_id], check_exact=True)
+
+
+@pytest.mark.parametrize("rider", ["lumped", "anatomical"])
+def test_cruise_states_saved_on_the_way_are_those_of_runs_to_each_lead(campaign, rider):
+    """One simulation from rest, stopped at the earlier lead on its way, gives each lead the
+    state of a run from rest to it, bit for bit (the diagram is discrete: where it stops
+    changes nothing)."""
+    import copy
+
+    from scooter_drake.simulate import cruise_state, cruise_states
+
+    config = copy.deepcopy(campaign[0])
+    config.model.rider = rider
+    both = cruise_states(config, (0.55, 3.0))
+    assert list(both) == [3.0, 0.55]
+    for lead, state in both.items():
+        direct = cruise_state(config, lead_s=lead)
+        assert state.time_s == direct.time_s == config.maneuver.t_brake_s - lead
+        np.testing.assert_array_equal(state.plant_state, direct.plant_state)
+        assert len(state.discrete_state) == len(direct.discrete_state)
+        for x, y in zip(state.discrete_state, direct.discrete_state, strict=True):
+            np.testing.assert_array_equal(x, y)
+
+
 @pytest.fixture(scope="module")
 def drag_window(campaign):
     """A candidate that acts before the onset, fitted on the window with the cruise speeds
@@ -127,6 +186,70 @@ def test_windows_simulated_on_workers_equal_those_simulated_here(drag_window):
     for key in here:
         pd.testing.assert_frame_equal(there[key], here[key], check_exact=True)
     assert cost_there == model(x)
+
+
+def test_the_run_that_measures_the_speed_ends_at_the_onset(drag_window):
+    """The rematched window is the one rematched on a first run through the whole window
+    (the speed is measured before the onset, and a run's first part does not depend on when
+    it ends), and the first run ends at the onset."""
+    model = drag_window
+    x, runs = np.array([0.9]), model.runs
+    full = model.evaluator.simulate(x, model.cases(runs))  # the first run as before
+    expected = model.evaluator.simulate(x, model._rematched(full, runs))
+    got = model.simulate(x)
+    assert model.rematches and list(got) == list(expected)
+    for key in expected:
+        pd.testing.assert_frame_equal(got[key], expected[key], check_exact=True)
+    cut = model.evaluator.simulate(x, model.cases(runs), window_s=0.0)
+    step = model.base.numerics.time_step_s
+    for key, frame in cut.items():
+        assert frame["time_s"].iloc[-1] <= model.base.maneuver.t_brake_s + step
+        assert full[key]["time_s"].iloc[-1] >= model.base.maneuver.t_brake_s + 2.0
+
+
+def test_a_ranked_fit_gets_its_deviations_when_taken_and_they_are_its_own(drag_window, monkeypatch):
+    """A fit of a ranking (with its base scores) computes no Hessian; the deviations added
+    when the forward selection takes it are those of the fit with its Hessian (a simulation
+    is deterministic), and the table states them."""
+    from scooter_drake.diagnosis import attribution, identifiability
+
+    here = attribution.fit_candidate(drag_window, max_evaluations=4)
+    calls, hessian = [], identifiability.hessian
+    monkeypatch.setattr(identifiability, "hessian", lambda *a: calls.append(1) or hessian(*a))
+    ranked = attribution._fit_one((drag_window, (), 4, (here.fit, None)))
+    assert not calls and ranked.no_deviations and np.isnan(ranked.uncertainty).all()
+    assert ranked.covariance is None and ranked.records is None  # a window: no records
+    np.testing.assert_array_equal(ranked.x, here.x)
+    assert "no deviation" in attribution.table_row(ranked, here.fit, None)["parameters"]
+    attribution.add_deviations(ranked, drag_window)
+    assert calls and not ranked.no_deviations
+    np.testing.assert_array_equal(ranked.uncertainty, here.uncertainty)
+    assert np.isfinite(ranked.uncertainty).all()
+    assert "+/-" in attribution.table_row(ranked, here.fit, None)["parameters"]
+
+
+def test_a_whole_record_fit_returns_its_records_when_it_enters(campaign):
+    """Road friction, fitted on the whole record through the braking: against a base model
+    scored at the far end of its range it enters, and its records at x (fitting and held-out
+    runs) come back for its evidence check; against its own fitted score (delta BIC
+    k ln N_eff > 0) it cannot enter, and they do not."""
+    from scooter_drake.diagnosis import attribution
+
+    config, runs = campaign
+    signals = ("ax_deck_mps2", "omega_rear_radps")
+    model = attribution.EffectModel(config, ("road_friction",),
+                                    attribution.effect_parameters(["road_friction"]), runs[:1],
+                                    attribution.NoiseFloor.from_runs(runs, signals),
+                                    signals)  # fmt: skip
+    far = model.score_at(np.array([model.parameters[0].lower]))
+    held = model.score_at(np.array([model.parameters[0].lower]), runs[1:])
+    taken = attribution._fit_one((model, runs[1:], 2, (far, held)))
+    assert attribution.enters(taken, (far, held)) and set(taken.records) == {
+        run.run_id for run in runs
+    }
+    refused = attribution._fit_one((model, runs[1:], 2, (taken.fit, taken.held_out)))
+    assert not attribution.enters(refused, (taken.fit, taken.held_out))
+    assert refused.records is None
 
 
 def test_a_fit_on_workers_is_the_fit_here_and_its_hessian_can_be_left_out(drag_window):

@@ -74,3 +74,33 @@ def test_local_cluster_map_preserves_order():
     assert len({pid for _, pid in out}) == 2
     assert [t.value[0] for t in timed] == serial_values()[:2]
     assert time.perf_counter() - t0 < 20.0
+
+
+@pytest.mark.parametrize("kind", ["serial", "process", "dask"])
+def test_chained_map_is_the_second_stage_of_the_first_in_order(kind, tmp_path):
+    """``map_chained(first, then, xs) == [then(x, first(x)) for x in xs]`` on every executor
+    (a speed-matched window: the run to the onset, then the rematched window)."""
+    from fault_tasks import stage_one, stage_two
+
+    tasks = [(i, str(tmp_path)) for i in range(5)]
+    options = {"serial": {}, "process": {"workers": 2}, "dask": {"workers": 2,
+                                                               "local_cluster": True}}  # fmt: skip
+    with make_executor(**options[kind]) as ex:
+        out = ex.map_chained(stage_one, stage_two, tasks)
+    assert [value for value, *_ in out] == [10 * (i + 1) for i in range(5)]
+
+
+def test_a_chained_second_stage_starts_as_soon_as_its_first_is_done(tmp_path):
+    """Three two-stage tasks (0.2 s + 0.6 s) on two processes. Run as one task each, the
+    third task's first stage would start only when a whole task is done (0.8 s); chained, it
+    starts once the first stages of the other two are done (0.2 s), while their second stages
+    run."""
+    from fault_tasks import stage_one, stage_two
+
+    tasks = [(i, str(tmp_path)) for i in range(3)]
+    with make_executor(workers=2) as ex:
+        assert len(ex.map(stage_one, tasks)) == 3  # both workers started
+        out = ex.map_chained(stage_one, stage_two, tasks)
+    first_starts = [start for _, start, _, _ in out]
+    second_ends = [end for _, _, end, _ in out]
+    assert max(first_starts) < min(second_ends)

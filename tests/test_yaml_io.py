@@ -137,3 +137,11 @@ def test_any_text_parses_or_raises_yaml_error(text):
         yaml_io.parse(text, "f.yaml")
     except YamlError as err:
         assert str(err).startswith("f.yaml") and "\n" not in str(err)
+
+
+@pytest.mark.parametrize("text", ["!!int", "!!float\n", "a: !!bool", "- !!int"])
+def test_an_empty_tagged_scalar_is_a_yaml_error(text):
+    """PyYAML raises IndexError / KeyError on a tag without a value (found by the CLI fuzz
+    test on a fresh hypothesis database, session 17)."""
+    with pytest.raises(YamlError, match=r"^f.yaml: invalid YAML value: a tagged scalar"):
+        yaml_io.parse(text, "f.yaml")

@@ -34,6 +34,7 @@ Cost of an evaluation: see :mod:`~scooter_drake.diagnosis.effect_model`.
 
 import contextlib
 import dataclasses
+import functools
 import math
 import time
 from collections.abc import Sequence
@@ -43,6 +44,17 @@ import pandas as pd
 
 from scooter_drake.config import SimulationConfig
 from scooter_drake.diagnosis import identifiability, screening
+from scooter_drake.diagnosis.candidate_table import (  # noqa: F401 (re-exported)
+    BIC_THRESHOLD,
+    ENTRY_DROP_PERCENT,
+    HELD_OUT_THRESHOLD,
+    WINDOW,
+    candidate_table,
+    fit_mode,
+    held_out_delta,
+    parameter_text,
+    table_row,
+)
 from scooter_drake.diagnosis.effect_model import (  # noqa: F401 (re-exported)
     DEFAULT_SIGNALS,
     EffectModel,
@@ -52,18 +64,6 @@ from scooter_drake.diagnosis.effect_model import (  # noqa: F401 (re-exported)
 from scooter_drake.diagnosis.likelihood import ResidualScore, score
 from scooter_drake.effects import default_candidates, registry
 from scooter_drake.parameters import Parameter, ParameterSet
-
-BIC_THRESHOLD = 10.0
-HELD_OUT_THRESHOLD = 2.0
-ENTRY_DROP_PERCENT = 50.0
-#: The fit mode of the braking window (restarted from the cruise): see :func:`fit_mode`.
-WINDOW = (False, False)
-
-
-def fit_mode(model) -> tuple:
-    """(whole record, through the braking) of an EffectModel or a CandidateResult: a candidate
-    is compared with the base model scored on the same samples."""
-    return bool(model.record), bool(model.through_braking)
 
 
 def effect_parameters(names: Sequence[str]) -> ParameterSet:
@@ -104,6 +104,10 @@ class CandidateResult:
     # not fitted: the screen predicted too small a drop (diagnosis.screening); x is the start
     screened: bool = False
     predicted_drop: float = math.nan  # the screen's predicted drop of -2 ln L (nan: no screen)
+    no_deviations: bool = False  # the Hessian not computed (fit_candidate's ``uncertainty``)
+    records: dict | None = None  # run id -> record at x (fit_candidate's ``records``)
+    # the model fitted (set by rank_candidates, for add_deviations; not checkpointed)
+    model: object = dataclasses.field(default=None, repr=False, compare=False)
 
     def identification_notes(self) -> list:
         """Pairs of parameters the data do not fix separately (identifiability module)."""
@@ -162,14 +166,19 @@ def fit_candidate(
     max_evaluations: int = 40,
     objective=None,
     executor=None,
-    uncertainty: bool = True,
+    uncertainty=True,
+    records=False,
 ):
     """Fit ``model``'s effect parameters (BOBYQA, to :data:`FIT_RESOLUTION`) and score it on
     fitting and held-out runs (``objective``: a :class:`_KeepsBest` of ``model`` that already
     holds some points, from :func:`screen_or_fit`). Each evaluation's runs on ``executor`` when
     given (a fit in the main process; a fit on a worker simulates there). ``uncertainty``: the
     parameters' deviations from the finite-difference Hessian, k (k + 3) / 2 simulations more
-    for k parameters (False: nan, no covariance).
+    for k parameters (False: nan, no covariance; a callable: only for the fitted results it
+    is true of, e.g. :func:`enters` against the base model's scores; :func:`add_deviations`
+    adds them later). ``records`` (True, False or such a test): a fit on the whole records
+    through the braking returns its records at x too (fitting and held-out runs: the evidence
+    check of a candidate that enters asks for them next, :func:`_fit_all`).
 
     ``max_evaluations`` is the budget per fitted parameter: a brake lag's dead time and time
     constant trade against each other along a narrow valley, and with 40 evaluations for both
@@ -193,38 +202,72 @@ def fit_candidate(
     )
     x = np.asarray(result.x, dtype=float)
     fit = objective.score(x)
-    held = model.score_at(x, held_out_runs, executor) if held_out_runs else None
-    sigma, c = np.full(len(x), np.nan), None
-    if uncertainty:
-        h = identifiability.hessian(model, model.parameters, x, fit.objective)
-        sigma, c = identifiability.covariance(h, fit.n_eff)
-    return CandidateResult(
+    held = model.simulate(x, held_out_runs, executor) if held_out_runs else {}
+    out = CandidateResult(
         name="+".join(model.effect_names),
         x=x,
         names=model.parameters.names,
         units=[p.unit for p in model.parameters],
         fit=fit,
-        held_out=held,
+        held_out=model.score_frames(held, held_out_runs) if held_out_runs else None,
         evaluations=result.n_evaluations,
-        wall_time_s=time.perf_counter() - start,
-        uncertainty=sigma,
+        wall_time_s=math.nan,
+        uncertainty=np.full(len(x), np.nan),
         record=bool(model.record),
         through_braking=bool(model.through_braking),
-        covariance=c,
     )
+    out.no_deviations = not _holds(uncertainty, out)
+    if not out.no_deviations:
+        add_deviations(out, model, executor)
+    if model.record and model.through_braking and _holds(records, out):
+        if np.array_equal(objective.x, x):
+            out.records = {**objective.frames, **held}
+    out.wall_time_s = time.perf_counter() - start
+    return out
 
 
-def screen_or_fit(model: EffectModel, held_out_runs=(), *, max_evaluations: int = 40):
+def _holds(rule, result) -> bool:
+    """Whether ``rule`` (True, False, or a test of ``result``) holds for ``result``."""
+    return rule is True or (callable(rule) and bool(rule(result)))
+
+
+def add_deviations(result: CandidateResult, model: EffectModel | None = None, executor=None):
+    """``result`` given its parameters' deviations and covariance (the Hessian of the fit
+    objective of ``model``, default ``result.model``, at its x: k (k + 3) / 2 simulations, each
+    point's runs on ``executor``; the numbers of the fit's own Hessian, as a simulation is
+    deterministic). Returns ``result``."""
+    model = model or result.model
+
+    def objective(x) -> float:
+        return model.objective_and_frames(np.asarray(x, dtype=float), executor)[0]
+
+    h = identifiability.hessian(objective, model.parameters, result.x, result.fit.objective)
+    result.uncertainty, result.covariance = identifiability.covariance(h, result.fit.n_eff)
+    result.no_deviations = False
+    return result
+
+
+def screen_or_fit(
+    model: EffectModel,
+    held_out_runs=(),
+    *,
+    max_evaluations: int = 40,
+    uncertainty=True,
+    records: bool = False,
+):
     """A single-parameter candidate screened on BOBYQA's first three points (:mod:`~scooter_drake.
     diagnosis.screening`): not fitted (``screened``, at its start, with no held-out score: the
     caller gives it the base model's, which the candidate at its neutral value is) when the
     drop the screen predicts is too small; else fitted by :func:`fit_candidate`, which takes
-    those three points from the screen (the same result, no simulation more)."""
+    those three points from the screen (the same result, no simulation more). ``uncertainty``
+    and ``records`` as in :func:`fit_candidate`."""
     from scooter_drake.tuning.problem import TuningProblem
     from scooter_drake.tuning.solvers import solve
 
+    budget = {"max_evaluations": max_evaluations, "uncertainty": uncertainty, "records": records}
+    fitted = functools.partial(fit_candidate, model, held_out_runs, **budget)
     if len(model.parameters or ()) != 1:
-        return fit_candidate(model, held_out_runs, max_evaluations=max_evaluations)
+        return fitted()
     start = time.perf_counter()
     objective = _KeepsBest(model)
     first = solve(TuningProblem(model.parameters, objective), method="bobyqa", seed=0,
@@ -232,15 +275,13 @@ def screen_or_fit(model: EffectModel, held_out_runs=(), *, max_evaluations: int 
     p = model.parameters[0]
     x0, frames = objective.first
     if frames is None:  # the start diverged: fit it (the search says what it can)
-        return fit_candidate(model, held_out_runs, max_evaluations=max_evaluations,
-                             objective=objective)  # fmt: skip
+        return fitted(objective=objective)
     fit = model.score_frames(frames, model.runs)
     costs = first.history["cost"].to_numpy()
     drop = screening.predicted_drop(first.history[p.name].to_numpy(), costs, p.lower,
                                     p.upper, fit.objective, fit.n)  # fmt: skip
     if np.any(costs >= FitScore.diverged) or screening.worth_fitting(drop, fit.n):
-        result = fit_candidate(model, held_out_runs, max_evaluations=max_evaluations,
-                               objective=objective)  # fmt: skip
+        result = fitted(objective=objective)
         result.predicted_drop = drop
         result.wall_time_s = time.perf_counter() - start  # the screen's simulations included
         return result
@@ -254,8 +295,24 @@ def screen_or_fit(model: EffectModel, held_out_runs=(), *, max_evaluations: int 
 
 
 def _fit_one(args):
-    model, held_out, max_evaluations = args
-    return screen_or_fit(model, held_out, max_evaluations=max_evaluations)
+    """One candidate's fit (on a worker). With the base scores of its fit mode (``base``: a
+    ranking) without its parameters' deviations, which the forward selection adds to the
+    candidate it takes (:func:`add_deviations`): the Hessian costs k (k + 3) / 2 simulations,
+    73 s of road friction's record fit on the default rig data and 65 s of the grade's
+    (session 16), and neither was taken; and with its records when it enters
+    (``fit_candidate``'s ``records``)."""
+    model, held_out, max_evaluations, *base = args
+    if not base or base[0] is None:
+        return screen_or_fit(model, held_out, max_evaluations=max_evaluations)
+    when = functools.partial(enters, base=base[0])
+    return screen_or_fit(model, held_out, max_evaluations=max_evaluations, uncertainty=False,
+                         records=when)  # fmt: skip
+
+
+def enters(result: CandidateResult, base: tuple) -> bool:
+    """Whether the fitted ``result`` enters the selection (:func:`candidate_table`'s
+    ``enters``) against the base model's (fitting, held-out) scores ``base`` of its mode."""
+    return table_row(result, *base)["enters"]
 
 
 def refine_onsets(model: "EffectModel", runs, *, span_s: float = 0.015, step_s: float = 0.0005):
@@ -295,6 +352,7 @@ def rank_candidates(
     scheduler: str | None = None,
     checkpoint=None,
     executor=None,
+    cruise_states: dict | None = None,
 ):
     """Fit every candidate; returns (ranked table, base scores, candidate results).
 
@@ -307,6 +365,8 @@ def rank_candidates(
     run's (for campaigns whose cruise speed scatters). It also hides a cruise-speed change that
     an effect causes (drag lowers the cruise speed), so it is off by default. ``refine`` aligns
     detected onsets on the base model (:func:`refine_onsets`); off when the onsets are measured.
+    ``cruise_states``: a dict of cruise states to use and fill (shared with later fits of the
+    same data: :class:`~scooter_drake.evaluation.evaluator.ModelEvaluator` keys them by content).
     """
     fit_runs, held_out_runs = tuple(fit_runs), tuple(held_out_runs)
     all_runs = fit_runs + held_out_runs
@@ -314,6 +374,8 @@ def rank_candidates(
     noise = noise or NoiseFloor.from_runs(all_runs, signals)
     candidates = list(candidates or default_candidates())
     base_model = EffectModel(base, (), None, fit_runs, noise, signals)
+    if cruise_states is not None:
+        base_model.evaluator.cruise_states = cruise_states
     if speed_factor is not None:  # measured once by the caller (EffectModel.match_speeds)
         base_model.speed_factor = dict(speed_factor)
     elif match_speeds:
@@ -328,7 +390,6 @@ def rank_candidates(
         model = EffectModel(base, (name,), effect_parameters([name]), fit_runs, noise, signals)
         model.speed_factor = dict(base_model.speed_factor)
         models.append(model.share_cruise_states(base_model))
-    jobs = [(m, held_out_runs, max_evaluations) for m in models]
     from scooter_drake.executors import make_executor
 
     with contextlib.ExitStack() as stack:
@@ -336,8 +397,11 @@ def rank_candidates(
             executor = stack.enter_context(make_executor(workers=workers, scheduler=scheduler))
         base_model.prepare(all_runs, executor)  # the shared cruise states, on the workers
         base_scores = _base_scores(base_model, models, held_out_runs, executor)
+        jobs = [(m, held_out_runs, max_evaluations, base_scores[fit_mode(m)]) for m in models]
         results = _fit_all(jobs, all_runs, executor, checkpoint, progress)
+    by_name = {"+".join(m.effect_names): m for m in models}
     for r in results:  # a screened candidate is at its neutral value: the base model
+        r.model = by_name[r.name]
         if r.screened and held_out_runs:
             r.held_out = base_scores[fit_mode(r)][1]
     table = candidate_table(results, base_scores)
@@ -365,18 +429,19 @@ def plain_scores(plain: EffectModel, held_out_runs, executor=None) -> tuple:
 
 
 def _fit_all(jobs, all_runs, executor, checkpoint, progress) -> list:
-    """Results of the fit ``jobs`` (model, held-out runs, budget): from the checkpoint when
+    """Results of the fit ``jobs`` (model, held-out runs, budget, base scores of its mode: only
+    a candidate that enters gets its deviations, :func:`_fit_one`): from the checkpoint when
     stored there, else fitted in parallel on ``executor`` and stored as each one finishes."""
     from tqdm import tqdm
 
     from scooter_drake.diagnosis.checkpoint import fit_key
 
-    keys = [fit_key(m, held, budget) for m, held, budget in jobs]
+    keys = [fit_key(m, held, budget) for m, held, budget, *_ in jobs]
     stored = {k: checkpoint.get(k) for k in keys} if checkpoint is not None else {}
     results = [r for r in stored.values() if r is not None]
     todo = [(job, k) for job, k in zip(jobs, keys, strict=True) if stored.get(k) is None]
     todo.sort(key=lambda item: fit_cost_class(item[0][0]), reverse=True)  # longest first
-    for (model, _, _), _ in todo:
+    for (model, *_), _ in todo:
         model.prepare(all_runs)  # cruise states computed here, not once per worker
     if progress:
         print(f"{len(results)} candidate fit(s) from the checkpoint, {len(todo)} to fit",
@@ -385,12 +450,27 @@ def _fit_all(jobs, all_runs, executor, checkpoint, progress) -> list:
         return results
     bar = tqdm(total=len(todo), desc="candidates", unit="effect", disable=not progress)
     for index, result in executor.map_as_completed(_fit_one, [job for job, _ in todo]):
+        _remember(todo[index][0], result)
         if checkpoint is not None:
             checkpoint.put(todo[index][1], result)
         results.append(result)
         bar.update()
     bar.close()
     return results
+
+
+def _remember(job, result: CandidateResult) -> None:
+    """The records a fit returned (``result.records``: a whole-record candidate that enters)
+    kept for its evidence check (``verdict.remember_records``; 45 s of road friction's records
+    on the default rig data, session 17), and taken off the result (not checkpointed)."""
+    from scooter_drake.diagnosis.verdict import remember_records
+
+    model, held_out = job[0], job[1]
+    if result.records:
+        runs = tuple(model.runs) + tuple(held_out)
+        remember_records(model.config_at(result.x), runs, model.speed_factor or None,
+                         result.records, until_onset=not model.through_braking)  # fmt: skip
+    result.records = None
 
 
 def fit_cost_class(model: EffectModel) -> tuple:
@@ -400,85 +480,6 @@ def fit_cost_class(model: EffectModel) -> tuple:
     fits' 3-4 s, and the slowest, started last, ran alone for 18 min; session 14)."""
     return (bool(model.record and model.through_braking), bool(model.record),
             len(model.parameters or ()))  # fmt: skip
-
-
-def _parameter_text(r: CandidateResult) -> str:
-    """``name = value +/- sd unit, ...`` of a fitted candidate; a screened one's start."""
-    if r.screened:
-        return ", ".join(f"{n.split('.', 1)[1]} = {v:.4g} {u} (not fitted: screened, predicted "
-                         f"drop of -2 ln L {r.predicted_drop:.2g})"
-                         for n, v, u in zip(r.names, r.x, r.units, strict=True))  # fmt: skip
-    return ", ".join(
-        f"{n.split('.', 1)[1]} = {v:.4g} +/- {s:.2g} {u}"
-        for n, v, s, u in zip(r.names, r.x, r.uncertainty, r.units, strict=True)
-    )
-
-
-def held_out_delta(candidate: ResidualScore, base: ResidualScore) -> float:
-    """Log-likelihood ratio of a candidate against the base model on runs it was not fitted on
-    (nothing fitted there: no penalty), counted in the candidate's effective samples."""
-    return candidate.n_eff * (candidate.objective - base.objective)
-
-
-def candidate_table(results, base_scores: dict):
-    """Ranked table: error drop, BIC difference, held-out change, significance; each candidate
-    against the base model scored the same way (``base_scores``: :func:`fit_mode` -> (fitting,
-    held-out) scores, :func:`rank_candidates`).
-
-    Each comparison (base vs candidate) counts the effective samples of the candidate's own
-    residual: under the hypothesis that the candidate is the true model its residual is the
-    noise, whose autocorrelation sets N_eff. (The base residual's autocorrelation is that of the
-    very structure the effect explains, and would make every effect look insignificant.)
-
-    The rank is by ``delta BIC per sample`` (the delta BIC over the N samples it is taken on),
-    not by delta BIC: the candidates are fitted on different samples (:func:`fit_mode`: the
-    braking window, the record to the onset, the record through the braking), and a delta BIC
-    grows with the samples it is taken on, so a road friction level that removed 2 % of the
-    residual of a long record outranked a brake lag that removed 96 % of the braking window's.
-    Per sample, it is a log-likelihood ratio per datum (the rate at which evidence accrues,
-    its expectation the Kullback-Leibler rate), comparable across samples of any length. Within
-    one fit mode N is the same for every candidate and the order is the delta BIC's. Whether a
-    candidate is significant is still its delta BIC's (and the held-out test's).
-    """
-    rows = []
-    for r in results:
-        base_fit, base_held = base_scores[fit_mode(r)]
-        k = len(r.x)
-        n_eff = r.fit.n_eff
-        bic_base = base_fit.bic(0, n_eff)
-        bic = r.fit.bic(k, n_eff)
-        row = {
-            "effect": r.name,
-            "parameters": _parameter_text(r),
-            "fit RSS_w/N": r.fit.rss_w / r.fit.n,
-            "fit error drop [%]": 100 * (1 - r.fit.rss_w / base_fit.rss_w),
-            "delta BIC": bic - bic_base,
-            "delta BIC per sample": (bic - bic_base) / r.fit.n,
-            "evaluations": r.evaluations,
-            "screened": r.screened,
-        }
-        if base_held is not None and r.held_out is not None:
-            row["held-out RSS_w/N"] = r.held_out.rss_w / r.held_out.n
-            row["held-out error drop [%]"] = 100 * (1 - r.held_out.rss_w / base_held.rss_w)
-        held_ok = True
-        if base_held is not None and r.held_out is not None:
-            # nothing is fitted on the held-out runs: the log-likelihood ratio, no penalty
-            row["held-out delta"] = held_out_delta(r.held_out, base_held)
-            held_ok = row["held-out delta"] < -HELD_OUT_THRESHOLD
-        row["significant"] = bool(row["delta BIC"] < -BIC_THRESHOLD and held_ok)
-        # forward selection lets a candidate in that explains most of the residual even when
-        # another missing effect's structure in its residual weakens its evidence; whether it
-        # stays is decided by the deletion test of the final model (:func:`deletion_tests`)
-        row["enters"] = bool(
-            row["significant"]
-            or (row["delta BIC"] < 0.0 and row["fit error drop [%]"] >= ENTRY_DROP_PERCENT)
-        )
-        rows.append(row)
-    table = pd.DataFrame(rows).sort_values(["delta BIC per sample", "delta BIC"])
-    table = table.reset_index(drop=True)
-    table.index = table.index + 1
-    table.index.name = "rank"
-    return table
 
 
 def deletion_tests(

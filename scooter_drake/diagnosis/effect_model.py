@@ -135,7 +135,8 @@ class EffectModel:
         # after-onset effects restart just before the residual window (the restarted run's
         # first logged sample is not a settled measurement, and the window must be simulated);
         # the others from the base cruise settle_s before the onset, to re-settle with the effect
-        lead = self.pre_s + 0.05 if self.after_onset else max(self.settle_s, self.pre_s + 0.05)
+        window, settle = self.pre_s + 0.05, max(self.settle_s, self.pre_s + 0.05)
+        lead = window if self.after_onset else settle
         self.evaluator = ModelEvaluator(
             self._effect_base(),
             self.parameters,
@@ -144,6 +145,7 @@ class EffectModel:
             lead_s=lead,
             cruise_from_base=True,
             cruise_base=self.base,
+            also_lead_s=tuple({window, settle} - {lead}),  # the other kind's, on the way
         )
 
     @property
@@ -251,11 +253,26 @@ class EffectModel:
                 self.prepare(runs, executor)  # else each task would make its own
             slim = self._slim()
             jobs = [(slim, np.asarray(x, dtype=float), run) for run in runs]
-            return {k: f for frames in executor.map(_window_job, jobs) for k, f in frames.items()}
-        frames = self.evaluator.simulate(x, self.cases(runs))
-        if self.speed_factor and not self.after_onset:
-            frames = self.evaluator.simulate(x, self._rematched(frames, runs))
-        return frames
+            if self.rematches:  # each run's window starts once its speed is measured
+                made = executor.map_chained(_speed_job, _rematched_job, jobs)
+            else:
+                made = executor.map(_window_job, jobs)
+            return {k: f for frames in made for k, f in frames.items()}
+        if self.rematches:
+            return self.evaluator.simulate(x, self._speed_matched(x, runs))
+        return self.evaluator.simulate(x, self.cases(runs))
+
+    @property
+    def rematches(self) -> bool:
+        """Whether a window is simulated twice: with matched cruise speeds and an effect that
+        changes the cruise (:meth:`simulate`)."""
+        return bool(self.speed_factor) and not self.after_onset
+
+    def _speed_matched(self, x, runs) -> tuple:
+        """The cases of ``runs`` rematched at ``x``, from a first run that ends at the onset:
+        the speed is measured before it (:func:`~scooter_drake.diagnosis.verdict.speed_ratio`),
+        and the window after it would be thrown away (2 of the law loop's 5 s a run)."""
+        return self._rematched(self.evaluator.simulate(x, self.cases(runs), window_s=0.0), runs)
 
     def _measured(self, x, runs, executor=None) -> dict:
         """The base model's windows (simulated once per run and kept) as the sensors of the
@@ -369,3 +386,15 @@ def _window_job(job) -> dict:
     """The frame of one run's window (and its rematched run) at x, on a worker."""
     model, x, run = job
     return model.simulate(x, (run,))
+
+
+def _speed_job(job) -> tuple:
+    """One run's case rematched at x (the first of its two simulations), on a worker."""
+    model, x, run = job
+    return model._speed_matched(x, (run,))
+
+
+def _rematched_job(job, cases) -> dict:
+    """One run's window at x with its rematched ``cases`` (the second), on a worker."""
+    model, x, _ = job
+    return model.evaluator.simulate(x, cases)

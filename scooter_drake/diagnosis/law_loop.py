@@ -167,6 +167,7 @@ def close_law_loop(
     height_fraction: float | None = None,
     fit_height: bool = False,
     executor=None,
+    cruise_states: dict | None = None,
 ) -> LawLoopResult | None:
     """Turn a significant force law into ``residual_force``, fit it in closed loop, score it.
 
@@ -197,6 +198,9 @@ def close_law_loop(
     executor : optional
         An open :func:`~scooter_drake.executors.make_executor`: the cruise states and each
         evaluation's runs are simulated there in parallel (the same numbers as here).
+    cruise_states : dict, optional
+        Cruise states to use and fill (those the ranking made of the same base model and runs:
+        keyed by content, :class:`~scooter_drake.evaluation.evaluator.ModelEvaluator`).
 
     Returns
     -------
@@ -216,10 +220,17 @@ def close_law_loop(
     model = EffectModel(placed, (EFFECT,), parameters, fit_runs, noise, signals, record=record)
     base = EffectModel(base_config, (), None, fit_runs, noise, signals, record=record)
     base.speed_factor = dict(speed_factor or {})
+    if cruise_states is not None:
+        base.evaluator.cruise_states = cruise_states
     base.prepare(runs, executor)
     fit_before = base.score_at(np.zeros(0), None, executor)
     held_before = base.score_at(np.zeros(0), held_runs, executor) if held_runs else None
     model.speed_factor = dict(base.speed_factor)
+    # at zero coefficients the effect adds no system: the placed model is the base model, and
+    # restarts from the base model's cruise states, which the ranking saved settle_s before
+    # the onset on its way (ModelEvaluator.also_lead_s; tests/test_law_loop.py)
+    if EFFECT not in (base_config.effects or {}):
+        model.evaluator.cruise_base = base_config
     model.share_cruise_states(base).share_cells(base).prepare(runs, executor)
     # the coefficients' deviations are not reported (the law's are): no Hessian
     result = fit_candidate(

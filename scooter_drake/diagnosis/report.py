@@ -30,9 +30,11 @@ from scooter_drake.diagnosis.attribution import (
     WINDOW,
     EffectModel,
     NoiseFloor,
+    add_deviations,
     deletion_tests,
     effect_parameters,
     fit_candidate,
+    parameter_text,
     rank_candidates,
     refine_onsets,
 )
@@ -200,6 +202,9 @@ class _Campaign:
     # every run holds (a diagnosis on the wheel speeds alone still reports the paper's error)
     paper_signals: list = dataclasses.field(default_factory=list)
     unsimulated: list = dataclasses.field(default_factory=list)  # held, not simulated: left out
+    # (cruise key, lead) -> SavedState of the diagnosed models, shared by the ranking, the joint
+    # refit and the law loop (content-keyed: the base cruise is simulated once per lead)
+    cruise_states: dict = dataclasses.field(default_factory=dict)
 
 
 def _simulated(signals, model: SimulationConfig) -> list:
@@ -317,6 +322,7 @@ def _forward_selection(
             speed_factor=campaign.speed_factor,
             executor=executor,
             checkpoint=checkpoint,
+            cruise_states=campaign.cruise_states,
         )
         scores = scores or round_scores  # the base model's scores (first round)
         tables.append(table)
@@ -330,9 +336,18 @@ def _forward_selection(
         if name is None:
             break
         chosen.append(name)
-        results_of[name] = results[name]
+        results_of[name] = _with_deviations(results[name], table, executor)
         augmented = with_values(augmented, results[name])
     return _Selection(tables, chosen, augmented, scores), results_of
+
+
+def _with_deviations(result, table, executor):
+    """``result`` given its parameters' deviations (the ranking fits without them,
+    ``attribution._fit_one``), its row of ``table`` stating them."""
+    if result.no_deviations and result.model is not None:
+        add_deviations(result, executor=executor)
+        table.loc[table["effect"] == result.name, "parameters"] = parameter_text(result)
+    return result
 
 
 def _final_check(
@@ -542,7 +557,7 @@ def _close_force_law(model, diagnosis: Diagnosis, campaign: _Campaign, max_evalu
     result = close_law_loop(
         force[0], model, c.fit, c.held, c.noise, c.signals,
         speed_factor=c.speed_factor, max_evaluations=max_evaluations, fit_height=True,
-        executor=executor,
+        executor=executor, cruise_states=c.cruise_states,
     )  # fmt: skip
     return result, "" if result is not None else "the law could not be closed"
 
@@ -556,4 +571,5 @@ def _joint_refit(model, chosen, augmented, campaign: _Campaign, max_evaluations,
     c = campaign
     joint = EffectModel(model, tuple(chosen), parameters, tuple(c.fit), c.noise, tuple(c.signals))
     joint.speed_factor = dict(c.speed_factor or {})
+    joint.evaluator.cruise_states = c.cruise_states
     return fit_candidate(joint, tuple(c.held), max_evaluations=max_evaluations, executor=executor)

@@ -211,6 +211,23 @@ def remembered_records():
         _MEMO = outer
 
 
+def remember_records(config: SimulationConfig, runs, speed_factor, frames: dict,
+                     until_onset: bool = False) -> None:  # fmt: skip
+    """Keep ``frames`` (run id -> the record of ``config`` for it, as :func:`simulate_records`
+    made it, e.g. on a worker in a candidate's fit) for the records asked for next (the
+    evidence check of that candidate). Nothing outside :func:`remembered_records`, nor for a
+    config with measurement-only effects (its records are kept without them)."""
+    if _MEMO is None or split_sensors(config)[1]:
+        return
+    for run in runs:
+        frame = frames.get(run.run_id)
+        if frame is not None:
+            job = (config, run, (speed_factor or {}).get(run.run_id), until_onset)
+            _MEMO[_memo_keys(job)[0]] = frame.copy()
+    while len(_MEMO) > MEMO_SIZE:
+        _MEMO.popitem(last=False)
+
+
 def _memo_keys(job) -> tuple:
     """(the key of ``job``'s record, the key of the same record through the braking)."""
     from scooter_drake.diagnosis.checkpoint import run_digest

@@ -50,7 +50,7 @@ from scooter_drake.simulate import (
     SavedState,
     SimulationDivergedError,
     cruise_key,
-    cruise_state,
+    cruise_states,
     simulate_from,
 )
 
@@ -100,10 +100,10 @@ _THREAD = threading.local()
 SHARED_DIAGRAMS_KEPT = 4
 
 
-def _cruise_job(job) -> SavedState:
-    """The cruise state of one (config, lead [s], builder hooks), on a worker."""
-    config, lead_s, extra_systems = job
-    return cruise_state(config, lead_s=lead_s, extra_systems=extra_systems)
+def _cruise_job(job) -> dict:
+    """{lead: cruise state} of one (config, leads [s], builder hooks), on a worker."""
+    config, leads_s, extra_systems = job
+    return cruise_states(config, leads_s, extra_systems=extra_systems)
 
 
 def _shared_diagrams() -> collections.OrderedDict:
@@ -139,6 +139,9 @@ class ModelEvaluator:
     cruise_from_base: bool = True
     cruise_base: SimulationConfig | None = None
     extra_systems: tuple = ()
+    # other leads [s] whose cruise states the same simulation saves on its way (another model
+    # of the same data restarts there: the diagnosis' law loop, settle_s before the onset)
+    also_lead_s: tuple = ()
 
     def __post_init__(self):
         self.cases = tuple(self.cases)
@@ -207,10 +210,16 @@ class ModelEvaluator:
             return self.cruise_states[known]
         source, key = self._cruise_source(config, case)
         if key not in self.cruise_states:
-            self.cruise_states[key] = cruise_state(
-                source, lead_s=self.lead_s, extra_systems=self.extra_systems
-            )
+            self._keep(key, cruise_states(source, self._leads(), extra_systems=self.extra_systems))
         return self.cruise_states[key]
+
+    def _leads(self) -> tuple:
+        return (self.lead_s, *self.also_lead_s)
+
+    def _keep(self, key: tuple, states: dict) -> None:
+        """Store the cruise ``states`` {lead: state} of the cruise of ``key`` (each lead's key)."""
+        for lead, state in states.items():
+            self.cruise_states.setdefault((key[0], lead), state)
 
     def use_cruise(self, saved: SavedState, cases=None) -> None:
         """Restart ``cases`` (default all) from ``saved`` (e.g. a state computed elsewhere)."""
@@ -241,16 +250,18 @@ class ModelEvaluator:
                 source, key = self._cruise_source(self.base, case.for_cruise())
                 if key not in self.cruise_states:
                     missing.setdefault(key, source)
-            jobs = [(source, self.lead_s, self.extra_systems) for source in missing.values()]
-            self.cruise_states.update(zip(missing, executor.map(_cruise_job, jobs), strict=True))
+            jobs = [(source, self._leads(), self.extra_systems) for source in missing.values()]
+            for key, states in zip(missing, executor.map(_cruise_job, jobs), strict=True):
+                self._keep(key, states)
         for case in cases:
             self.cruise(self.base, case)
         return self
 
-    def simulate(self, x, cases=None) -> dict[str, pd.DataFrame]:
-        """Simulated frames by case key at ``x``, each to ``window_s`` after the onset."""
+    def simulate(self, x, cases=None, window_s: float | None = None) -> dict[str, pd.DataFrame]:
+        """Simulated frames by case key at ``x``, each to ``window_s`` (default the
+        evaluator's) after the onset."""
         config = self.config_at(x)
-        end = config.maneuver.t_brake_s + self.window_s
+        end = config.maneuver.t_brake_s + (self.window_s if window_s is None else window_s)
         frames = {}
         for case in self.cases if cases is None else cases:
             config_of_case = case_config(config, case)
