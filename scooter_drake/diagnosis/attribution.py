@@ -166,7 +166,7 @@ def fit_candidate(
     max_evaluations: int = 40,
     objective=None,
     executor=None,
-    uncertainty=True,
+    uncertainty: bool = True,
     records=False,
 ):
     """Fit ``model``'s effect parameters (BOBYQA, to :data:`FIT_RESOLUTION`) and score it on
@@ -174,11 +174,11 @@ def fit_candidate(
     holds some points, from :func:`screen_or_fit`). Each evaluation's runs on ``executor`` when
     given (a fit in the main process; a fit on a worker simulates there). ``uncertainty``: the
     parameters' deviations from the finite-difference Hessian, k (k + 3) / 2 simulations more
-    for k parameters (False: nan, no covariance; a callable: only for the fitted results it
-    is true of, e.g. :func:`enters` against the base model's scores; :func:`add_deviations`
-    adds them later). ``records`` (True, False or such a test): a fit on the whole records
-    through the braking returns its records at x too (fitting and held-out runs: the evidence
-    check of a candidate that enters asks for them next, :func:`_fit_all`).
+    for k parameters (False: nan, no covariance; :func:`add_deviations` adds them later).
+    ``records`` (True, False or a test of the fitted result, e.g. :func:`enters` against the
+    base model's scores): a fit on the whole records through the braking returns its records
+    at x too (fitting and held-out runs: the evidence check of a candidate that enters asks
+    for them next, :func:`_fit_all`).
 
     ``max_evaluations`` is the budget per fitted parameter: a brake lag's dead time and time
     constant trade against each other along a narrow valley, and with 40 evaluations for both
@@ -216,19 +216,14 @@ def fit_candidate(
         record=bool(model.record),
         through_braking=bool(model.through_braking),
     )
-    out.no_deviations = not _holds(uncertainty, out)
-    if not out.no_deviations:
+    out.no_deviations = not uncertainty
+    if uncertainty:
         add_deviations(out, model, executor)
-    if model.record and model.through_braking and _holds(records, out):
-        if np.array_equal(objective.x, x):
-            out.records = {**objective.frames, **held}
+    through = model.record and model.through_braking and np.array_equal(objective.x, x)
+    if through and (records is True or (callable(records) and records(out))):
+        out.records = {**objective.frames, **held}
     out.wall_time_s = time.perf_counter() - start
     return out
-
-
-def _holds(rule, result) -> bool:
-    """Whether ``rule`` (True, False, or a test of ``result``) holds for ``result``."""
-    return rule is True or (callable(rule) and bool(rule(result)))
 
 
 def add_deviations(result: CandidateResult, model: EffectModel | None = None, executor=None):
@@ -236,7 +231,7 @@ def add_deviations(result: CandidateResult, model: EffectModel | None = None, ex
     objective of ``model``, default ``result.model``, at its x: k (k + 3) / 2 simulations, each
     point's runs on ``executor``; the numbers of the fit's own Hessian, as a simulation is
     deterministic). Returns ``result``."""
-    model = model or result.model
+    model = result.model if model is None else model
 
     def objective(x) -> float:
         return model.objective_and_frames(np.asarray(x, dtype=float), executor)[0]
@@ -252,8 +247,8 @@ def screen_or_fit(
     held_out_runs=(),
     *,
     max_evaluations: int = 40,
-    uncertainty=True,
-    records: bool = False,
+    uncertainty: bool = True,
+    records=False,
 ):
     """A single-parameter candidate screened on BOBYQA's first three points (:mod:`~scooter_drake.
     diagnosis.screening`): not fitted (``screened``, at its start, with no held-out score: the
@@ -301,10 +296,10 @@ def _fit_one(args):
     73 s of road friction's record fit on the default rig data and 65 s of the grade's
     (session 16), and neither was taken; and with its records when it enters
     (``fit_candidate``'s ``records``)."""
-    model, held_out, max_evaluations, *base = args
-    if not base or base[0] is None:
+    model, held_out, max_evaluations, base = args
+    if base is None:
         return screen_or_fit(model, held_out, max_evaluations=max_evaluations)
-    when = functools.partial(enters, base=base[0])
+    when = functools.partial(enters, base=base)
     return screen_or_fit(model, held_out, max_evaluations=max_evaluations, uncertainty=False,
                          records=when)  # fmt: skip
 
@@ -429,8 +424,8 @@ def plain_scores(plain: EffectModel, held_out_runs, executor=None) -> tuple:
 
 
 def _fit_all(jobs, all_runs, executor, checkpoint, progress) -> list:
-    """Results of the fit ``jobs`` (model, held-out runs, budget, base scores of its mode: only
-    a candidate that enters gets its deviations, :func:`_fit_one`): from the checkpoint when
+    """Results of the fit ``jobs`` (model, held-out runs, budget, base scores of its mode:
+    :func:`_fit_one`), records returned remembered (:func:`_remember`): from the checkpoint when
     stored there, else fitted in parallel on ``executor`` and stored as each one finishes."""
     from tqdm import tqdm
 
@@ -466,10 +461,10 @@ def _remember(job, result: CandidateResult) -> None:
     from scooter_drake.diagnosis.verdict import remember_records
 
     model, held_out = job[0], job[1]
-    if result.records:
+    if result.records:  # whole records through the braking (fit_candidate)
         runs = tuple(model.runs) + tuple(held_out)
         remember_records(model.config_at(result.x), runs, model.speed_factor or None,
-                         result.records, until_onset=not model.through_braking)  # fmt: skip
+                         result.records)  # fmt: skip
     result.records = None
 
 

@@ -74,7 +74,7 @@ def check(base, joint, runs, noise, signals, speed_factor, executor, max_evaluat
         plain.share_cruise_states(first)
         bases.append(plain.score_at(np.zeros(0)))
         model.share_cells(plain)
-    results = executor.map(_fit_one, [(model, (), max_evaluations) for _, model, _ in models])
+    results = executor.map(_fit_one, [(model, (), max_evaluations, None) for _, model, _ in models])
     rows, notes = [], []
     for (label, model, _), base_score, r in zip(models, bases, results, strict=True):
         k, n_eff = len(r.x), r.fit.n_eff

@@ -148,9 +148,7 @@ def simulate_records(
         if frame is None:
             frame = next(made)
             if k is not None and frame is not None:
-                _MEMO[k[0]] = frame
-                while len(_MEMO) > MEMO_SIZE:
-                    _MEMO.popitem(last=False)
+                _keep(k[0], frame)
         kept = k is not None and frame is not None  # the caller may change its copy
         frames[job[1].run_id] = frame.copy() if kept else frame
     return frames
@@ -223,7 +221,12 @@ def remember_records(config: SimulationConfig, runs, speed_factor, frames: dict,
         frame = frames.get(run.run_id)
         if frame is not None:
             job = (config, run, (speed_factor or {}).get(run.run_id), until_onset)
-            _MEMO[_memo_keys(job)[0]] = frame.copy()
+            _keep(_memo_keys(job)[0], frame.copy())
+
+
+def _keep(key, frame: pd.DataFrame) -> None:
+    """Remember ``frame`` under ``key``, the oldest forgotten beyond :data:`MEMO_SIZE`."""
+    _MEMO[key] = frame
     while len(_MEMO) > MEMO_SIZE:
         _MEMO.popitem(last=False)
 
