@@ -201,9 +201,9 @@ def test_more_truth_only_effects(tmp_path_factory, hook, terms, coefficient):
 @pytest.mark.slow
 def test_viscous_force_is_not_taken_for_drag_by_its_form(tmp_path_factory):
     """The viscous truth-only force with only the before-onset candidates offered: a drag area
-    of about 0.95 m^2 fits it in part (significant, plausible, refuting no phase; with five
-    candidates a road friction level happens to rank above it). The form test rejects it:
-    the residual's force law is v, and v^2 fits it worse."""
+    of about 0.94 m^2 fits it in part (significant, plausible, refuting no phase; sized on the
+    accelerometer before the onset since session 18, delta BIC -3476, the rank's first). The
+    form test rejects it: the residual's force law is v, and v^2 fits it worse."""
     data = controlled_rig(short(), tmp_path_factory.mktemp("data"), extra_systems=(viscous,))
     diagnosis = diagnose(
         data, tmp_path_factory.mktemp("report"), model=short(), progress=False, workers=2,

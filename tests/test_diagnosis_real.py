@@ -95,16 +95,12 @@ def test_structurally_different_tyre_truth_is_not_explained(tmp_path_factory):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="issue 15, open: under this tyre law drag is sized 0.756 m^2 (+26 %); tried in "
-    "session 7: without the driven wheel 0.770, with the launch time as a nuisance 0.745, on "
-    "the accelerometer alone 0.660 (but a viscous truth-only force was then partly taken by "
-    "a drag area), docs/results/diagnosis-proofs.md",
-)
 def test_library_effect_found_under_a_structurally_different_tyre_truth(tmp_path_factory):
     """The same tyre truth with a drag area of 0.6 m^2: drag is to be found within 20 %, and
-    the verdict does not call the record explained (the tyre law stays unexplained)."""
+    the verdict does not call the record explained (the tyre law stays unexplained). Sized on
+    the record before the onset without the wheel speeds, which carry the launch under the
+    other tyre law (effect_model.RECORD_CUT_EXCLUDED): 0.6605 m^2 (+10 %); with them it was
+    0.7559 m^2 (+26 %)."""
     truth = short()
     truth.model.tyre_file = str(other_tyre_file(tmp_path_factory.mktemp("tyre")))
     truth.effects = LIBRARY_CASES["drag"]

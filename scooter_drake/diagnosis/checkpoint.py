@@ -31,7 +31,7 @@ from scooter_drake.config import results_key
 
 #: Bumped whenever what a stored fit means changes (the likelihood, the simulation of a
 #: candidate): a checkpoint of an older format is ignored, never reused.
-CHECKPOINT_FORMAT = 4
+CHECKPOINT_FORMAT = 6
 
 
 def _package_version() -> str:

@@ -46,6 +46,7 @@ from scooter_drake.diagnosis.likelihood import (
 from scooter_drake.effects import active_effects, registry
 from scooter_drake.evaluation.evaluator import Case, ModelEvaluator, case_config
 from scooter_drake.parameters import ParameterSet
+from scooter_drake.schema import DECK_SIGNALS, WHEEL_SIGNALS
 
 DEFAULT_SIGNALS = (
     "ax_deck_mps2",
@@ -55,6 +56,10 @@ DEFAULT_SIGNALS = (
     "gyro_thigh_z_radps",
     "gyro_shank_z_radps",
 )
+
+#: Not scored in a record fit cut at the onset when the deck accelerometer is there (module
+#: docstring).
+RECORD_CUT_EXCLUDED = WHEEL_SIGNALS
 
 
 @dataclasses.dataclass(frozen=True)
@@ -349,11 +354,20 @@ class EffectModel:
         self.cells = other.cells
         return self
 
+    @property
+    def scored_signals(self) -> tuple:
+        """The signals a fit is scored on: :attr:`signals`, without
+        :data:`RECORD_CUT_EXCLUDED` in a record cut at the onset that has the deck
+        accelerometer (module docstring)."""
+        if self.record and not self.through_braking and set(DECK_SIGNALS) & set(self.signals):
+            return tuple(s for s in self.signals if s not in RECORD_CUT_EXCLUDED)
+        return tuple(self.signals)
+
     def score_frames(self, frames: dict, runs) -> ResidualScore:
         self.label_cells(runs, frames)
         if self.record:  # each run's record before its own onset (or through the braking)
             post_s = self.post_s if self.through_braking else 0.0
-            return score(frames, runs, self.noise, None, self.signals, math.inf, post_s,
+            return score(frames, runs, self.noise, None, self.scored_signals, math.inf, post_s,
                          self.cells, slopes=self.wheel_slopes,
                          tails_nu=self.tails_nu)  # fmt: skip
         return score(

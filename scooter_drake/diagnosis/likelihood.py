@@ -50,6 +50,10 @@ the slopes was refuted, and the brake lag alone was sized 40 + 68 ms ("partly ex
 224 -> 162 x floor in the front wheel's acceleration). (Session 8 guessed the wheel speeds'
 quantisation as the cause; the launch residual of road friction was the part found.)
 docs/results/diagnosis-proofs.md.
+Since session 18 a record cut at the onset is scored without the wheel speeds when the deck
+accelerometer is there (:attr:`~scooter_drake.diagnosis.effect_model.EffectModel.scored_signals`:
+0.6605 m^2 on the same truth), so the slopes matter only to fits through the braking and to
+data without the accelerometer.
 
 ``BIC = (N_eff / N) J + k ln(N_eff)`` with k fitted parameters and ``N_eff = N (1 - rho) /
 (1 + rho)`` for residuals of lag-1 autocorrelation rho (Bartlett), from the candidate's own
