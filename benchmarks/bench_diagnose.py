@@ -22,7 +22,6 @@ Usage::
 """
 
 import argparse
-import dataclasses
 import json
 import os
 import subprocess
@@ -30,26 +29,11 @@ import sys
 import time
 from pathlib import Path
 
+from old_path import OLD_NUMERICS, model_file  # benchmarks/old_path.py
+
 TARGET_S = 15 * 60.0
 TARGET_RATIO = 2.0
 HERE = Path(__file__).resolve().parents[1]  # this checkout
-OLD_NUMERICS = {
-    "static_term_period_s": 0.0,
-    "tyre_implementation": "python_spatial",
-    "reuse_between_runs": False,
-}
-
-
-def model_file(path: Path, numerics: dict) -> Path:
-    """The default model of a data set with body signals, with ``numerics`` changed."""
-    from scooter_drake.config import dump_config
-    from scooter_drake.tuning.workflow import load_model
-
-    config = load_model(None)
-    config.numerics = dataclasses.replace(config.numerics, **numerics)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(dump_config(config))
-    return path
 
 
 def diagnose(code: Path, data: Path, out: Path, workers: int, model: Path | None) -> float:

@@ -31,20 +31,14 @@ import time
 from pathlib import Path
 
 import numpy as np
+from old_path import OLD_NUMERICS  # benchmarks/old_path.py
 
 from scooter_drake.diagnosis.verdict import simulate_records
 from scooter_drake.evaluation.evaluator import Case, ModelEvaluator
 from scooter_drake.runs.rig import RigConfig, run_rig
 from scooter_drake.tuning.workflow import DEFAULT_SIGNALS, load_model, prepared_runs
 
-PATHS = {
-    "old": {
-        "static_term_period_s": 0.0,
-        "tyre_implementation": "python_spatial",
-        "reuse_between_runs": False,
-    },
-    "new": {},
-}
+PATHS = {"old": OLD_NUMERICS, "new": {}}
 RECORD_EFFECT = {"aero_drag": {"cda_m2": 0.6}}
 WINDOW_EFFECT = {"brake_actuation": {"dead_time_s": 0.04, "time_constant_s": 0.08}}
 

@@ -25,7 +25,6 @@ started anew), one after the other.
 """
 
 import argparse
-import dataclasses
 import json
 import os
 import subprocess
@@ -34,31 +33,18 @@ import tempfile
 import time
 from pathlib import Path
 
+from old_path import OLD_NUMERICS, model_file  # benchmarks/old_path.py
+
 TARGET_RATIO = 2.0
 HERE = Path(__file__).resolve().parents[1]  # this checkout
 PATHS = {  # name -> (numerics, solver options)
     "old (S every step, Python tyre, a build per evaluation, PS one point at a time)": (
-        {
-            "static_term_period_s": 0.0,
-            "tyre_implementation": "python_spatial",
-            "reuse_between_runs": False,
-        },
+        OLD_NUMERICS,
         {"ps_speculative": False},
     ),
     "new (defaults)": ({}, {}),
 }
 BEFORE = "before issue 17 (the code of --old-code, its defaults)"
-
-
-def model_file(folder: Path, name: str, numerics: dict) -> Path:
-    from scooter_drake.config import dump_config
-    from scooter_drake.tuning.workflow import load_model
-
-    config = load_model(None)
-    config.numerics = dataclasses.replace(config.numerics, **numerics)
-    path = folder / f"model_{name.split()[0]}.yaml"
-    path.write_text(dump_config(config))
-    return path
 
 
 def tune_here(data: str, out: str, model: str, options: str, workers: int) -> None:
@@ -116,8 +102,8 @@ def main() -> None:
             start = time.perf_counter()
             run_rig(RigConfig(), data, workers=args.workers, progress=False)
             print(f"rig (default campaign): {time.perf_counter() - start:.0f} s")
-        paths = {name: (HERE, model_file(folder, name, numerics), options)
-                 for name, (numerics, options) in PATHS.items()}  # fmt: skip
+        paths = {name: (HERE, model_file(folder / f"model_{i}.yaml", numerics), options)
+                 for i, (name, (numerics, options)) in enumerate(PATHS.items())}  # fmt: skip
         if args.old_code:
             paths = {BEFORE: (args.old_code.resolve(), None, {}), **paths}
         walls = {}

@@ -100,11 +100,10 @@ def table_row(r: CandidateResult, base_fit: ResidualScore, base_held) -> dict:
         "evaluations": r.evaluations,
         "screened": r.screened,
     }
+    held_ok = True
     if base_held is not None and r.held_out is not None:
         row["held-out RSS_w/N"] = r.held_out.rss_w / r.held_out.n
         row["held-out error drop [%]"] = 100 * (1 - r.held_out.rss_w / base_held.rss_w)
-    held_ok = True
-    if base_held is not None and r.held_out is not None:
         # nothing is fitted on the held-out runs: the log-likelihood ratio, no penalty
         row["held-out delta"] = held_out_delta(r.held_out, base_held)
         held_ok = row["held-out delta"] < -HELD_OUT_THRESHOLD

@@ -397,7 +397,7 @@ class EffectModel:
 
 
 def _window_job(job) -> dict:
-    """The frame of one run's window (and its rematched run) at x, on a worker."""
+    """The frame of one run's window at x, on a worker (a rematched one: :func:`_speed_job`)."""
     model, x, run = job
     return model.simulate(x, (run,))
 
